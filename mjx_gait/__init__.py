@@ -1,0 +1,46 @@
+"""mjx_gait: robust open-loop gaits for sensorless servo bipeds in batched, differentiable MJX.
+
+Public API (see README.md)::
+
+    import mjx_gait as mg
+    evaluate = mg.make_evaluator()                 # bundled robot, 4.8 s, 240 steps
+    out = evaluate(mg.PRESETS["paper-sa483"][None], [[0.1, 0.1]])
+    ref = mg.simulate_reference(mg.PRESETS["paper-sa483"], friction=0.1, restitution=0.1)
+
+Importing the package sets no flags and does not start a JAX backend; entry
+points call ``mjx_gait.runtime.configure()`` for host devices and the
+compilation cache.
+"""
+
+from mjx_gait.evaluator import Evaluator, make_evaluator
+from mjx_gait.gait import (
+    FREE,
+    LOWER,
+    PRESETS,
+    SERVOS,
+    UPPER,
+    gait_function,
+    joint_targets,
+    key_poses,
+)
+from mjx_gait.model import load_model
+from mjx_gait.reference import simulate_reference
+from mjx_gait.rollout import Outcome
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Evaluator",
+    "FREE",
+    "LOWER",
+    "Outcome",
+    "PRESETS",
+    "SERVOS",
+    "UPPER",
+    "gait_function",
+    "joint_targets",
+    "key_poses",
+    "load_model",
+    "make_evaluator",
+    "simulate_reference",
+]

@@ -1,0 +1,200 @@
+"""The batched, sharded evaluator: many designs × many floors as one jitted call.
+
+``make_evaluator()`` returns an ``Evaluator``; calling it with designs
+(B, 4, 5) [deg] and floors ``env`` [(friction, restitution)] returns an
+``Outcome`` whose leaves are shaped (B,) or (B, P):
+
+==================  ==========================================  ===========
+env shape           meaning                                     leaves
+==================  ==========================================  ===========
+(2,)                one floor for every design                  (B,)
+(B, 2)              floor b for design b                        (B,)
+(B, P, 2)           P floors for each design                    (B, P)
+(1, P, 2)           the same P floors for every design          (B, P)
+                    (common random numbers)
+==================  ==========================================  ===========
+
+Internally the B·P (design, floor) pairs are flattened into one batch,
+padded to a multiple of the device count, vmapped, and split over all local
+devices with ``jax.shard_map`` (one shard per CPU core when entry points call
+``mjx_gait.runtime.configure``; one per GPU where there are GPUs).  The
+jitted program is compiled once per padded batch size.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+from mjx_gait import floor as floor_lib
+from mjx_gait.model import load_model, robot_info
+from mjx_gait.rollout import N_OUTPUT_STEPS, Outcome, make_rollout
+
+
+def _is_tracer(x) -> bool:
+    return isinstance(x, jax.core.Tracer)
+
+
+def resolve_dtype(dtype) -> jnp.dtype:
+    """float32 (default) or float64; float64 switches on ``jax_enable_x64``."""
+    dt = jnp.dtype(dtype)
+    if dt not in (jnp.dtype(jnp.float32), jnp.dtype(jnp.float64)):
+        raise ValueError(f"dtype must be float32 or float64, got {dt}")
+    if dt == jnp.float64 and not jax.config.jax_enable_x64:
+        warnings.warn("float64 requested: enabling jax_enable_x64 for this process", stacklevel=3)
+        jax.config.update("jax_enable_x64", True)
+    return dt
+
+
+def check_designs(designs) -> np.ndarray:
+    """Validate a batch of designs: shape (B, 4, 5), finite.  Returns float64 numpy."""
+    d = np.asarray(designs, dtype=float)
+    if d.ndim == 2 and d.shape == (4, 5):
+        raise ValueError("designs must be a batch (B, 4, 5); for one design pass design[None]")
+    if d.ndim != 3 or d.shape[1:] != (4, 5) or d.shape[0] == 0:
+        raise ValueError(f"designs must have shape (B, 4, 5) with B >= 1, got {d.shape}")
+    if not np.all(np.isfinite(d)):
+        b, i, j = np.argwhere(~np.isfinite(d))[0]
+        raise ValueError(f"designs[{b}] GF_{i + 1} {'abcde'[j]}_{i + 1} is not finite")
+    return d
+
+
+def check_env(env, n_designs: int) -> np.ndarray:
+    """Validate floors ``env`` against B designs; returns it as (B or 1, P or 0, 2)."""
+    e = np.asarray(env, dtype=float)
+    if e.shape[-1:] != (2,) or e.ndim not in (1, 2, 3):
+        raise ValueError(
+            f"env must be (2,), (B, 2), (B, P, 2) or (1, P, 2) of (friction, restitution); "
+            f"got shape {e.shape}"
+        )
+    if e.ndim == 2 and e.shape[0] != n_designs:
+        raise ValueError(
+            f"env (B, 2) must have one floor per design (B = {n_designs}), got {e.shape}; "
+            "for a common set of P floors pass env[None] with shape (1, P, 2)"
+        )
+    if e.ndim == 3 and e.shape[0] not in (1, n_designs):
+        raise ValueError(f"env (B, P, 2) needs B = {n_designs} or 1, got {e.shape}")
+    if e.ndim == 3 and e.shape[1] == 0:
+        raise ValueError("env has no floors (P = 0)")
+    floor_lib.check_floor(e[..., 0], e[..., 1])
+    return e
+
+
+class Evaluator:
+    """Evaluate designs × floors in MJX.  Build with ``make_evaluator``.
+
+    Attributes:
+      model: the ``mujoco.MjModel`` (floor values are replaced per call).
+      dtype: float32 or float64.
+      rollout: the pure single-rollout function ``rollout(design, env) -> Outcome``
+        (``design`` (4, 5) deg, ``env`` (2,)), for ``jax.vmap``/``jax.jacfwd``
+        in your own studies.
+      devices: the devices the batch is split over.
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        dtype=jnp.float32,
+        trajectory: bool = False,
+        n_output_steps: int = N_OUTPUT_STEPS,
+        devices=None,
+    ):
+        self.model = model
+        self.dtype = resolve_dtype(dtype)
+        self.info = robot_info(model)
+        self.n_output_steps = int(n_output_steps)
+        if self.n_output_steps < 1:
+            raise ValueError(f"n_output_steps must be >= 1, got {n_output_steps}")
+        self.trajectory = trajectory
+        self.devices = list(devices) if devices is not None else jax.local_devices()
+        self.mesh = Mesh(np.array(self.devices), ("batch",))
+        self.rollout = make_rollout(
+            model, self.info, self.dtype, trajectory=trajectory, n_output_steps=self.n_output_steps
+        )
+        self.map = self.batch_map(self.rollout)
+
+    @property
+    def n_devices(self) -> int:
+        return len(self.devices)
+
+    def batch_map(self, fn):
+        """Jit, vmap and shard any per-rollout ``fn(design, env) -> pytree`` over
+        a flat batch whose size is a multiple of ``n_devices`` (pad with ``pad``)."""
+        spec = PartitionSpec("batch")
+        sharded = jax.shard_map(
+            jax.vmap(fn), mesh=self.mesh, in_specs=(spec, spec), out_specs=spec, check_vma=False
+        )
+        return jax.jit(sharded)
+
+    def padded_size(self, n: int) -> int:
+        return int(math.ceil(n / self.n_devices) * self.n_devices)
+
+    def flatten(self, designs, env):
+        """Validated (N, 4, 5) designs and (N, 2) floors for the flat batch, plus the
+        output shape (B,) or (B, P)."""
+        if _is_tracer(designs) or _is_tracer(env):
+            d, e = jnp.asarray(designs), jnp.asarray(env)
+        else:
+            d = check_designs(designs)
+            e = check_env(env, d.shape[0])
+        b = d.shape[0]
+        if e.ndim == 1:
+            e = jnp.broadcast_to(e, (b, 2))
+        if e.ndim == 2:
+            return jnp.asarray(d, self.dtype), jnp.asarray(e, self.dtype), (b,)
+        p = e.shape[1]
+        dd = jnp.repeat(jnp.asarray(d, self.dtype), p, axis=0)
+        ee = jnp.broadcast_to(jnp.asarray(e, self.dtype), (b, p, 2)).reshape(b * p, 2)
+        return dd, ee, (b, p)
+
+    def run_flat(self, fn_map, *args):
+        """Pad the flat batch to the device count, run ``fn_map``, trim."""
+        n = args[0].shape[0]
+        n_pad = self.padded_size(n)
+        if n_pad != n:
+            args = tuple(jnp.concatenate([a, jnp.repeat(a[:1], n_pad - n, 0)]) for a in args)
+        sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
+        args = tuple(jax.device_put(a, sharding) for a in args)
+        out = fn_map(*args)
+        return jax.tree_util.tree_map(lambda x: x[:n], out)
+
+    def __call__(self, designs, env) -> Outcome:
+        """Outcome of every (design, floor) pair; see the module docstring for shapes."""
+        d, e, shape = self.flatten(designs, env)
+        out = self.run_flat(self.map, d, e)
+        return jax.tree_util.tree_map(lambda x: x.reshape(shape + x.shape[1:]), out)
+
+
+def make_evaluator(
+    model: mujoco.MjModel | None = None,
+    *,
+    xml_path: str | None = None,
+    dtype=jnp.float32,
+    trajectory: bool = False,
+    n_output_steps: int = N_OUTPUT_STEPS,
+    devices=None,
+) -> Evaluator:
+    """Build the batched evaluator for the bundled robot (or ``model``/``xml_path``).
+
+    Args:
+      model: a ``mujoco.MjModel`` from ``load_model``; default: the bundled robot.
+      xml_path: load this MJCF instead (same joints, actuators and floor).
+      dtype: ``jnp.float32`` (default, optimization) or ``jnp.float64``
+        (derivative checks; switches on ``jax_enable_x64``).
+      trajectory: also return the centre-of-mass trajectory ``com`` (B[, P], 240, 3) mm.
+      n_output_steps: 0.02 s steps per rollout (240 = the paper's 4.8 s).
+      devices: devices to shard over (default: all local devices).
+    """
+    if model is None:
+        model = load_model(xml_path=xml_path)
+    return Evaluator(
+        model, dtype=dtype, trajectory=trajectory, n_output_steps=n_output_steps, devices=devices
+    )

@@ -1,0 +1,124 @@
+"""The bundled robot: where its MJCF lives, its names, and the floor it stands on.
+
+``load_model`` is the one boundary to the MJCF file; ids are looked up once
+here (MuJoCo Playground habit) and carried in a small ``RobotInfo``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from mjx_gait import floor as floor_lib
+from mjx_gait.gait import SERVOS
+
+#: Name of the floor geom whose contact parameters carry friction and restitution.
+FLOOR_GEOM = "floor"
+#: Body whose origin is the robot's centre: midpoint of the hip-roll axes (SPEC §4).
+PELVIS_BODY = "pelvis"
+#: Geoms allowed to touch the floor.
+CONTACT_GEOMS = ("r_sole", "l_sole", "torso")
+#: Standing hip height above the soles [mm] (paper Tab. 3).
+STANDING_HIP_HEIGHT_MM = 215.9
+#: Total mass of the bundled robot [kg], the sum of the masses in xml/biped.xml.
+TOTAL_MASS_KG = 1.662
+
+
+def data_dir() -> Path:
+    """Folder of the bundled MJCF and calibration.
+
+    In a wheel the repository's ``xml/`` is installed as ``mjx_gait/xml/``; in a
+    source checkout (or an editable install) it is the ``xml/`` beside the package.
+    """
+    here = Path(__file__).resolve().parent
+    for cand in (here / "xml", here.parent / "xml"):
+        if (cand / "biped.xml").is_file():
+            return cand
+    raise FileNotFoundError(f"bundled biped.xml not found under {here}")
+
+
+def default_xml_path() -> str:
+    """Path of the bundled ``biped.xml`` (works installed editable or not)."""
+    return str(data_dir() / "biped.xml")
+
+
+class RobotInfo(NamedTuple):
+    """Static ids of the parts the rollout reads (looked up once)."""
+
+    floor_geom: int
+    pelvis_body: int
+    actuator_qposadr: np.ndarray  # (10,) qpos address of each servo's joint
+    n_substeps: int  # physics steps per 0.02 s output step
+    timestep_s: float
+
+
+def _check_robot(m: mujoco.MjModel, path: str) -> None:
+    names = [m.actuator(i).name for i in range(m.nu)]
+    if tuple(names) != SERVOS:
+        raise ValueError(
+            f"{path}: actuators must be {', '.join(SERVOS)} in this order; found {names or 'none'}"
+        )
+    for name in SERVOS:
+        if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name) < 0:
+            raise ValueError(f"{path}: missing joint {name!r}")
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM) < 0:
+        raise ValueError(f"{path}: missing floor geom {FLOOR_GEOM!r}")
+    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PELVIS_BODY) < 0:
+        raise ValueError(f"{path}: missing body {PELVIS_BODY!r}")
+
+
+def load_model(
+    friction: float = 0.1,
+    restitution: float = 0.1,
+    xml_path: str | None = None,
+    timestep_s: float | None = None,
+) -> mujoco.MjModel:
+    """The robot as a ``mujoco.MjModel`` standing on a floor with the given properties.
+
+    Args:
+      friction: floor sliding friction coefficient μ_1 (> 0), Eq. 12.
+      restitution: floor restitution coefficient μ_2, in (0, 1) within the
+        calibrated range (``floor.RESTITUTION_RANGE``), realized by a contact
+        damping calibrated in the engine (SPEC §5).
+      xml_path: another MJCF with the same joints, actuators and floor geom.
+      timestep_s: override the physics timestep [s] (for the timestep study).
+
+    Returns:
+      The model; the floor geom's ``friction[0]`` is ``friction`` and its
+      ``solref`` is the direct (−stiffness, −damping) pair for ``restitution``.
+    """
+    floor_lib.check_floor(friction, restitution)
+    path = xml_path or default_xml_path()
+    if not os.path.isfile(path):
+        raise ValueError(f"model file not found: {path}")
+    try:
+        m = mujoco.MjModel.from_xml_path(path)
+    except Exception as exc:  # mujoco raises ValueError with a multi-line message
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ValueError(f"{path}: cannot load MJCF: {first}") from None
+    _check_robot(m, path)
+    if timestep_s is not None:
+        m.opt.timestep = timestep_s
+    fid = m.geom(FLOOR_GEOM).id
+    m.geom_friction[fid, 0] = friction
+    m.geom_solref[fid] = np.asarray(floor_lib.solref(restitution))
+    return m
+
+
+def robot_info(m: mujoco.MjModel, output_dt_s: float = 0.02) -> RobotInfo:
+    """Look up the ids the rollout needs, once."""
+    n_sub = int(round(output_dt_s / m.opt.timestep))
+    if abs(n_sub * m.opt.timestep - output_dt_s) > 1e-9:
+        raise ValueError(f"timestep {m.opt.timestep} s must divide the {output_dt_s} s output step")
+    qadr = np.array([m.jnt_qposadr[m.actuator_trnid[i, 0]] for i in range(m.nu)])
+    return RobotInfo(
+        floor_geom=m.geom(FLOOR_GEOM).id,
+        pelvis_body=m.body(PELVIS_BODY).id,
+        actuator_qposadr=qadr,
+        n_substeps=n_sub,
+        timestep_s=float(m.opt.timestep),
+    )

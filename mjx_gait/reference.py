@@ -1,0 +1,109 @@
+"""The same rollout in C MuJoCo: cross-check and performance baseline.
+
+``simulate_reference`` runs exactly what the MJX rollout runs — same MJCF,
+same floor parameters, same ``joint_targets`` at every physics step, same
+substeps, same fall rules — with ``mujoco.mj_step`` in float64.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from mjx_gait import floor as floor_lib
+from mjx_gait.gait import joint_targets
+from mjx_gait.model import load_model, robot_info
+from mjx_gait.rollout import FALL_HEIGHT_M, FALL_TILT_DEG, N_OUTPUT_STEPS, Outcome
+
+
+def _heading(quat: np.ndarray) -> float:
+    w, x, y, z = quat
+    return math.atan2(-2 * (x * y - w * z), 1 - 2 * (x * x + z * z))
+
+
+def simulate_reference(
+    design,
+    friction: float = 0.1,
+    restitution: float = 0.1,
+    *,
+    model: mujoco.MjModel | None = None,
+    ctrl: np.ndarray | None = None,
+    trajectory: bool = False,
+    n_output_steps: int = N_OUTPUT_STEPS,
+) -> Outcome:
+    """Simulate one design on one floor in C MuJoCo.
+
+    Args:
+      design: (4, 5) gait coefficients [deg] (ignored when ``ctrl`` is given).
+      friction, restitution: floor parameters (Eqs. 12–13).
+      model: an already loaded model (``load_model``); its floor is set from
+        ``friction`` and ``restitution``.
+      ctrl: (n_physics_steps, 10) actuator targets [rad] to play instead of
+        the design's schedule (e.g. a key-frame file replayed).
+      trajectory: also return the centre-of-mass trajectory [mm], (240, 3).
+      n_output_steps: 0.02 s steps to simulate.
+
+    Returns:
+      ``Outcome`` of numpy scalars (float64).
+    """
+    floor_lib.check_floor(friction, restitution)
+    if model is None:
+        m = load_model(friction, restitution)
+    else:
+        m = model
+        fid = robot_info(m).floor_geom
+        m.geom_friction[fid, 0] = friction
+        m.geom_solref[fid] = np.asarray(floor_lib.solref(restitution))
+    info = robot_info(m)
+    n_sub = info.n_substeps
+    if ctrl is None:
+        duration = n_output_steps * 0.02
+        ctrl = np.asarray(joint_targets(np.asarray(design, float), info.timestep_s, duration))
+    ctrl = np.asarray(ctrl, dtype=float)
+    if ctrl.shape != (n_output_steps * n_sub, m.nu):
+        raise ValueError(f"ctrl must be ({n_output_steps * n_sub}, {m.nu}), got {ctrl.shape}")
+    d = mujoco.MjData(m)
+    cos_tilt = math.cos(math.radians(FALL_TILT_DEG))
+    start = d.qpos[:3].copy()
+    yaw_prev = _heading(d.qpos[3:7])
+    yaw_acc = 0.0
+    n_s = 0
+    good = (d.qpos.copy(), d.qvel.copy())
+    com = np.zeros((n_output_steps, 3)) if trajectory else None
+    bad = mujoco.mjtWarning.mjWARN_BADQACC
+    for j in range(n_output_steps):
+        for i in range(n_sub):
+            d.ctrl[:] = ctrl[j * n_sub + i]
+            mujoco.mj_step(m, d)
+        q = d.qpos
+        w, x, y, _ = q[3:7]
+        up = 1 - 2 * (x * x + y * y)
+        finite = np.all(np.isfinite(q)) and np.all(np.isfinite(d.qvel))
+        ok = finite and d.warning[bad].number == 0 and q[2] >= FALL_HEIGHT_M and up >= cos_tilt
+        if not ok:
+            d.qpos[:], d.qvel[:] = good
+            if trajectory:
+                mujoco.mj_kinematics(m, d)
+                mujoco.mj_comPos(m, d)
+                com[j:] = d.subtree_com[info.pelvis_body] * 1000.0
+            break
+        n_s += 1
+        good = (q.copy(), d.qvel.copy())
+        yaw = _heading(q[3:7])
+        yaw_acc += (yaw - yaw_prev + math.pi) % (2 * math.pi) - math.pi
+        yaw_prev = yaw
+        if trajectory:
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            com[j] = d.subtree_com[info.pelvis_body] * 1000.0
+    end = d.qpos[:3]
+    return Outcome(
+        y_d=np.float64((end[1] - start[1]) * 1000.0),
+        x_d=np.float64((end[0] - start[0]) * 1000.0),
+        r_d=np.float64(math.degrees(yaw_acc)),
+        z_h=np.float64(end[2] * 1000.0),
+        n_s=np.int32(n_s),
+        com=com,
+    )

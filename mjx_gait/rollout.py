@@ -1,0 +1,168 @@
+"""One 4.8 s walk of one design on one floor, in MJX (SPEC §4).
+
+``make_rollout`` returns a pure function ``rollout(design, env) -> Outcome``
+that the evaluator vmaps, shards and (later) differentiates with
+``jax.jacfwd``.  The floor's friction and restitution enter the MJX model as
+traced values (``geom_friction`` and ``geom_solref`` of the floor geom).
+
+Fall rules (they define N_s, the number of completed 0.02 s steps):
+a run fails at the first output step whose end state has a non-finite
+position or velocity, a pelvis (hip-centre) height below ``FALL_HEIGHT_M``,
+or a torso tilt (angle between the torso's up axis and the world's z) beyond
+``FALL_TILT_DEG``.  The state is then frozen at the last good step, so the
+outputs are those of the moment before the fall and NaN never leaves the
+rollout.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_gait import floor as floor_lib
+from mjx_gait._mjx import mjx
+from mjx_gait.gait import DURATION_S, joint_targets
+from mjx_gait.model import RobotInfo
+
+OUTPUT_DT_S = 0.02  #: the paper's step [s]
+N_OUTPUT_STEPS = int(round(DURATION_S / OUTPUT_DT_S))  #: 240
+FALL_HEIGHT_M = 0.12  #: pelvis below 120 mm (standing: 215.9 mm) = fallen
+FALL_TILT_DEG = 50.0  #: torso tilted more than 50° from vertical = fallen
+
+
+class Outcome(NamedTuple):
+    """Outputs of a rollout (SPEC §4).  Leaves are shaped like the batch.
+
+    Fields:
+      y_d: forward displacement of the hip centre [mm] (+Y, the walking distance).
+      x_d: sideways displacement of the hip centre [mm] (+X, the robot's right).
+      r_d: change of heading [deg], positive = turned left (counter-clockwise from above).
+      z_h: hip height above the floor at the end [mm].
+      n_s: completed 0.02 s steps before a fall (240 = success), int32.
+      com: centre-of-mass trajectory [mm], (..., 240, 3), or None if not requested.
+    """
+
+    y_d: jax.Array
+    x_d: jax.Array
+    r_d: jax.Array
+    z_h: jax.Array
+    n_s: jax.Array
+    com: jax.Array | None = None
+
+
+def put_model(m: mujoco.MjModel, dtype=jnp.float32) -> mjx.Model:
+    """``mjx.put_model`` with the JAX backend (autodiff) and floats cast to ``dtype``."""
+    mx = mjx.put_model(m, impl="jax")
+    return _cast(mx, dtype)
+
+
+def _cast(tree, dtype):
+    def f(x):
+        if isinstance(x, jax.Array | np.ndarray) and jnp.issubdtype(x.dtype, jnp.floating):
+            return jnp.asarray(x, dtype)
+        return x
+
+    return jax.tree_util.tree_map(f, tree)
+
+
+def with_floor(mx: mjx.Model, floor_geom: int, friction, restitution) -> mjx.Model:
+    """The model with the floor's friction and restitution set (traced values)."""
+    dtype = mx.geom_friction.dtype
+    friction = jnp.asarray(friction, dtype)
+    ref = floor_lib.solref(jnp.asarray(restitution, dtype)).astype(dtype)
+    return mx.replace(
+        geom_friction=mx.geom_friction.at[floor_geom, 0].set(friction),
+        geom_solref=mx.geom_solref.at[floor_geom].set(ref),
+    )
+
+
+def heading(quat):
+    """Heading [rad] of a body with orientation ``quat`` (w, x, y, z): the angle of
+    its forward (+Y) axis projected on the floor, counter-clockwise from +Y."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    fwd_x = 2 * (x * y - w * z)  # first two entries of R[:, 1]
+    fwd_y = 1 - 2 * (x * x + z * z)
+    return jnp.arctan2(-fwd_x, fwd_y)
+
+
+def up_z(quat):
+    """z component of a body's up (+Z) axis, R[2, 2]: cos of its tilt."""
+    x, y = quat[..., 1], quat[..., 2]
+    return 1 - 2 * (x * x + y * y)
+
+
+def make_rollout(
+    m: mujoco.MjModel,
+    info: RobotInfo,
+    dtype=jnp.float32,
+    trajectory: bool = False,
+    n_output_steps: int = N_OUTPUT_STEPS,
+):
+    """Build ``rollout(design, env) -> Outcome`` for one design and one floor.
+
+    Args:
+      m: the robot model (``load_model``); its floor values are replaced by ``env``.
+      info: ``robot_info(m)``.
+      dtype: float type of the simulation.
+      trajectory: also return the centre-of-mass trajectory (a separate compile).
+      n_output_steps: 0.02 s steps to simulate (240 = the paper's 4.8 s; fewer
+        for tests about logic).
+
+    Returns:
+      A pure, jittable function of ``design`` (4, 5) [deg] and ``env``
+      (2,) = (friction, restitution).
+    """
+    mx0 = put_model(m, dtype)
+    d0 = _cast(mjx.make_data(mx0, impl="jax"), dtype)
+    n_sub = info.n_substeps
+    duration = n_output_steps * OUTPUT_DT_S
+    cos_tilt = math.cos(math.radians(FALL_TILT_DEG))
+    pelvis = info.pelvis_body
+
+    def rollout(design, env) -> Outcome:
+        design = jnp.asarray(design, dtype)
+        env = jnp.asarray(env, dtype)
+        mx = with_floor(mx0, info.floor_geom, env[0], env[1])
+        ctrl = joint_targets(design, info.timestep_s, duration).astype(dtype)
+        ctrl = ctrl.reshape(n_output_steps, n_sub, -1)
+
+        def substep(d, u):
+            # the cast keeps a float32 rollout float32 when jax_enable_x64 is on
+            return _cast(mjx.step(mx, d.replace(ctrl=u)), dtype), None
+
+        def output_step(carry, u_block):
+            d, alive, n_s, yaw_prev, yaw_acc = carry
+            d_new, _ = jax.lax.scan(substep, d, u_block)
+            finite = jnp.all(jnp.isfinite(d_new.qpos)) & jnp.all(jnp.isfinite(d_new.qvel))
+            q = d_new.qpos
+            ok = finite & (q[2] >= FALL_HEIGHT_M) & (up_z(q[3:7]) >= cos_tilt)
+            ok = ok & alive
+            d = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), d_new, d)
+            yaw = heading(d.qpos[3:7])
+            dyaw = jnp.mod(yaw - yaw_prev + jnp.pi, 2 * jnp.pi) - jnp.pi
+            carry = (d, ok, n_s + ok.astype(jnp.int32), yaw, yaw_acc + dyaw)
+            com = None
+            if trajectory:  # kinematics of the new state (after mjx.step xpos lags by a substep)
+                com = mjx.com_pos(mx, mjx.kinematics(mx, d)).subtree_com[pelvis] * 1000.0
+            return carry, com
+
+        start = d0.qpos[:3]
+        yaw0 = heading(d0.qpos[3:7])
+        carry0 = (d0, jnp.array(True), jnp.array(0, jnp.int32), yaw0, jnp.zeros((), dtype))
+        (d, _, n_s, _, yaw_acc), com = jax.lax.scan(output_step, carry0, ctrl)
+        end = d.qpos[:3]
+        return Outcome(
+            y_d=(end[1] - start[1]) * 1000.0,
+            x_d=(end[0] - start[0]) * 1000.0,
+            r_d=jnp.rad2deg(yaw_acc),
+            z_h=end[2] * 1000.0,
+            n_s=n_s,
+            com=com,
+        )
+
+    return rollout
