@@ -16,50 +16,11 @@ import os
 import sys
 
 import mujoco
-import numpy as np
 
 from mjx_gait import floor as floor_lib
+from mjx_gait.floorcheck import measure_restitution_c
 
 TARGETS = (0.02, 0.04, 0.06, 0.08, 0.1, 0.125, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.5, 0.6, 0.7, 0.8)
-DROP_DURATION_S = 0.35  #: long enough for the first rebound apex at e ≤ 0.8 from 50 mm
-SETTLE_DURATION_S = 0.5
-
-
-def _bottom_trace_c(xml: str, duration_s: float, z0_override: float | None = None) -> np.ndarray:
-    m = mujoco.MjModel.from_xml_string(xml)
-    d = mujoco.MjData(m)
-    if z0_override is not None:
-        d.qpos[2] = z0_override
-    n = int(round(duration_s / m.opt.timestep))
-    hz = floor_lib.DROP_BOX_HALF_M[2]
-    z = np.empty(n)
-    for i in range(n):
-        mujoco.mj_step(m, d)
-        z[i] = d.qpos[2] - hz
-    return z
-
-
-def measure_restitution_c(
-    restitution: float | None = None,
-    solref=None,
-    height_m: float = floor_lib.DROP_HEIGHT_M,
-    robot: mujoco.MjModel | None = None,
-) -> float:
-    """Restitution measured by the drop test in C MuJoCo.
-
-    Give either the requested ``restitution`` (through the calibrated map) or a
-    raw ``solref`` pair (−k, −b).
-    """
-    xml = floor_lib.drop_test_xml(
-        restitution if restitution is not None else 0.5,
-        height_m=height_m,
-        robot=robot,
-        solref_override=solref,
-    )
-    hz = floor_lib.DROP_BOX_HALF_M[2]
-    rest = _bottom_trace_c(xml, SETTLE_DURATION_S, z0_override=hz)[-1]
-    z = _bottom_trace_c(xml, DROP_DURATION_S)
-    return floor_lib.restitution_from_trace(z, rest, height_m)
 
 
 def calibrate(targets=TARGETS, robot: mujoco.MjModel | None = None, iters: int = 40) -> dict:

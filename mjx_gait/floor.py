@@ -1,7 +1,11 @@
 """Floor friction and restitution as MuJoCo contact parameters (SPEC §5, Eqs. 12–13).
 
-Friction μ_1 is the floor geom's sliding friction; the floor has contact
-priority, so it is the contact's friction (no max-combination with the feet).
+Friction μ_1 is the contact's sliding friction: the only contacts are the
+explicit ``<pair>`` elements between the floor and the soles and torso, and
+their ``friction[0:2]`` (both tangential directions) is set to μ_1, so there
+is no max-combination with the feet's geom friction.  The floor geom also has
+priority 1, so contacts that a user adds by contype/conaffinity get the
+floor's friction too.
 
 Restitution μ_2 has no MuJoCo counterpart: the contact is a soft
 spring-damper.  We use MuJoCo's *direct* reference parameters
@@ -29,6 +33,7 @@ import functools
 import json
 import math
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -43,15 +48,18 @@ DROP_TEST_TEMPLATE = """
   <option timestep="{timestep}" integrator="Euler" cone="{cone}" solver="Newton"
           iterations="{iterations}" ls_iterations="{ls_iterations}" tolerance="{tolerance}"/>
   <worldbody>
-    <geom name="floor" type="plane" size="0 0 0.05" priority="1" condim="3"
-          contype="0" conaffinity="1" friction="{friction} 0.005 0.0001"
-          solref="{solref0} {solref1}" solimp="{solimp}"/>
+    <geom name="floor" type="plane" size="0 0 0.05" contype="0" conaffinity="0"/>
     <body name="box" pos="0 0 {z0}">
       <freejoint/>
-      <geom name="box" type="box" size="{hx} {hy} {hz}" mass="{mass}" contype="1"
-            conaffinity="0" condim="3"/>
+      <geom name="box" type="box" size="{hx} {hy} {hz}" mass="{mass}" contype="0"
+            conaffinity="0"/>
     </body>
   </worldbody>
+  <contact>
+    <pair geom1="floor" geom2="box" condim="{condim}"
+          friction="{friction} {friction} {rest_friction}" solref="{solref0} {solref1}"
+          solreffriction="{solreffriction}" solimp="{solimp}"/>
+  </contact>
 </mujoco>
 """
 
@@ -64,31 +72,36 @@ def drop_test_xml(
     solref_override=None,
     mass_kg: float = DROP_BOX_MASS_KG,
 ) -> str:
-    """MJCF of the drop/slide-test box over the bundled floor.
+    """MJCF of the drop/slide-test box over the robot's floor.
 
-    The solver options and floor ``solimp`` are copied from ``robot`` (an
-    ``MjModel`` of the biped; the bundled one if None), so the test floor is the
-    robot's floor.
+    The solver options and the floor contact (first floor pair: condim,
+    solimp, solreffriction, torsional/rolling friction) are copied from
+    ``robot`` (an ``MjModel`` of the biped; the bundled one if None), so the
+    test floor is the robot's floor.
     """
     import mujoco
 
-    from mjx_gait.model import FLOOR_GEOM, default_xml_path
+    from mjx_gait.model import default_xml_path, floor_pairs
 
     if robot is None:
         robot = mujoco.MjModel.from_xml_path(default_xml_path())
-    fid = robot.geom(FLOOR_GEOM).id
+    ip = floor_pairs(robot)[0]
     ref = solref_override if solref_override is not None else solref(restitution)
     hx, hy, hz = DROP_BOX_HALF_M
+    fmt = lambda v: " ".join(f"{x:.17g}" for x in np.ravel(v))  # noqa: E731
     return DROP_TEST_TEMPLATE.format(
         timestep=robot.opt.timestep,
         cone="elliptic" if robot.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else "pyramidal",
         iterations=robot.opt.iterations,
         ls_iterations=robot.opt.ls_iterations,
         tolerance=robot.opt.tolerance,
+        condim=int(robot.pair_dim[ip]),
         friction=friction,
+        rest_friction=fmt(robot.pair_friction[ip, 2:]),
         solref0=float(ref[0]),
         solref1=float(ref[1]),
-        solimp=" ".join(f"{v:g}" for v in robot.geom_solimp[fid, :5]),
+        solreffriction=fmt(robot.pair_solreffriction[ip]),
+        solimp=fmt(robot.pair_solimp[ip]),
         z0=height_m + hz,
         hx=hx,
         hy=hy,
@@ -154,33 +167,39 @@ def restitution_range() -> tuple[float, float]:
 def damping(restitution):
     """Contact damping b [1/s] that makes the floor's restitution ``restitution``.
 
-    Monotone decreasing and C¹ in e (PCHIP in ln b); traceable, so
-    ``jax.jacfwd`` differentiates through it.  Works on numpy and jax inputs.
+    Monotone decreasing and C¹ in e (PCHIP in ln b).  A jax input (or tracer)
+    gives a jax result in its dtype, so ``jax.jacfwd`` differentiates through
+    it; a Python or numpy input is computed in float64 numpy (what C MuJoCo gets).
     """
     cal = calibration()
-    x = jnp.asarray(cal["_nodes"])
-    y = jnp.asarray(cal["_logb"])
-    s = jnp.asarray(cal["_slopes"])
-    e = jnp.asarray(restitution)
-    dtype = jnp.result_type(e.dtype, jnp.float32)
-    x, y, s, e = (v.astype(dtype) for v in (x, y, s, e))
-    i = jnp.clip(jnp.searchsorted(x, e, side="right") - 1, 0, x.shape[0] - 2)
+    if isinstance(restitution, jax.Array):
+        xp = jnp
+        e = restitution
+        dtype = jnp.result_type(e.dtype, jnp.float32)
+    else:
+        xp = np
+        e = np.asarray(restitution, dtype=float)
+        dtype = np.float64
+    x, y, s = (xp.asarray(cal[k], dtype) for k in ("_nodes", "_logb", "_slopes"))
+    e = e.astype(dtype)
+    i = xp.clip(xp.searchsorted(x, e, side="right") - 1, 0, x.shape[0] - 2)
     h = x[i + 1] - x[i]
     t = (e - x[i]) / h
     t2, t3 = t * t, t * t * t
     inside = (2 * t3 - 3 * t2 + 1) * y[i] + (t3 - 2 * t2 + t) * h * s[i]
-    inside += (-2 * t3 + 3 * t2) * y[i + 1] + (t3 - t2) * h * s[i + 1]
-    # linear extrapolation in ln b beyond the table (keeps monotone and C¹)
+    inside = inside + (-2 * t3 + 3 * t2) * y[i + 1] + (t3 - t2) * h * s[i + 1]
+    # linear extrapolation in ln b beyond the table (keeps it monotone and C¹)
     below = y[0] + s[0] * (e - x[0])
     above = y[-1] + s[-1] * (e - x[-1])
-    logb = jnp.where(e < x[0], below, jnp.where(e > x[-1], above, inside))
-    return jnp.exp(logb)
+    logb = xp.where(e < x[0], below, xp.where(e > x[-1], above, inside))
+    return xp.exp(logb)
 
 
 def solref(restitution):
     """Direct solref (−k, −b(e)) of the floor for a restitution (traceable)."""
     b = damping(restitution)
-    return jnp.stack([jnp.full_like(b, -FLOOR_STIFFNESS), -b], -1)
+    xp = jnp if isinstance(b, jax.Array) else np
+    return xp.stack([xp.full_like(b, -FLOOR_STIFFNESS), -b], -1)
 
 
 def check_floor(friction, restitution) -> None:

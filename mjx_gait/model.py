@@ -49,11 +49,26 @@ def default_xml_path() -> str:
 class RobotInfo(NamedTuple):
     """Static ids of the parts the rollout reads (looked up once)."""
 
-    floor_geom: int
+    floor_pairs: np.ndarray  # contact pairs whose friction/solref carry the floor
     pelvis_body: int
     actuator_qposadr: np.ndarray  # (10,) qpos address of each servo's joint
     n_substeps: int  # physics steps per 0.02 s output step
     timestep_s: float
+
+
+def floor_pairs(m: mujoco.MjModel) -> np.ndarray:
+    """Indices of the contact pairs that involve the floor geom."""
+    fid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
+    return np.flatnonzero((m.pair_geom1 == fid) | (m.pair_geom2 == fid))
+
+
+def set_floor(m: mujoco.MjModel, friction: float, restitution: float) -> None:
+    """Write friction and restitution into the floor's contact pairs (and geom), in place."""
+    floor_lib.check_floor(friction, restitution)
+    pairs = floor_pairs(m)
+    m.pair_friction[pairs, :2] = friction
+    m.pair_solref[pairs] = np.asarray(floor_lib.solref(float(restitution)))
+    m.geom_friction[m.geom(FLOOR_GEOM).id, 0] = friction
 
 
 def _check_robot(m: mujoco.MjModel, path: str) -> None:
@@ -67,8 +82,13 @@ def _check_robot(m: mujoco.MjModel, path: str) -> None:
             raise ValueError(f"{path}: missing joint {name!r}")
     if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM) < 0:
         raise ValueError(f"{path}: missing floor geom {FLOOR_GEOM!r}")
-    if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PELVIS_BODY) < 0:
+    pelvis = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PELVIS_BODY)
+    if pelvis < 0:
         raise ValueError(f"{path}: missing body {PELVIS_BODY!r}")
+    if m.njnt == 0 or m.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE or m.jnt_bodyid[0] != pelvis:
+        raise ValueError(f"{path}: the first joint must be a free joint of {PELVIS_BODY!r}")
+    if floor_pairs(m).size == 0:
+        raise ValueError(f"{path}: no contact <pair> with the {FLOOR_GEOM!r} geom")
 
 
 def load_model(
@@ -88,8 +108,8 @@ def load_model(
       timestep_s: override the physics timestep [s] (for the timestep study).
 
     Returns:
-      The model; the floor geom's ``friction[0]`` is ``friction`` and its
-      ``solref`` is the direct (−stiffness, −damping) pair for ``restitution``.
+      The model; the floor contact pairs' ``friction[0:2]`` is ``friction`` and
+      their ``solref`` is the direct (−stiffness, −damping) pair for ``restitution``.
     """
     floor_lib.check_floor(friction, restitution)
     path = xml_path or default_xml_path()
@@ -103,9 +123,7 @@ def load_model(
     _check_robot(m, path)
     if timestep_s is not None:
         m.opt.timestep = timestep_s
-    fid = m.geom(FLOOR_GEOM).id
-    m.geom_friction[fid, 0] = friction
-    m.geom_solref[fid] = np.asarray(floor_lib.solref(restitution))
+    set_floor(m, friction, restitution)
     return m
 
 
@@ -116,7 +134,7 @@ def robot_info(m: mujoco.MjModel, output_dt_s: float = 0.02) -> RobotInfo:
         raise ValueError(f"timestep {m.opt.timestep} s must divide the {output_dt_s} s output step")
     qadr = np.array([m.jnt_qposadr[m.actuator_trnid[i, 0]] for i in range(m.nu)])
     return RobotInfo(
-        floor_geom=m.geom(FLOOR_GEOM).id,
+        floor_pairs=floor_pairs(m),
         pelvis_body=m.body(PELVIS_BODY).id,
         actuator_qposadr=qadr,
         n_substeps=n_sub,

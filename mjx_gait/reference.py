@@ -14,7 +14,7 @@ import numpy as np
 
 from mjx_gait import floor as floor_lib
 from mjx_gait.gait import joint_targets
-from mjx_gait.model import load_model, robot_info
+from mjx_gait.model import load_model, robot_info, set_floor
 from mjx_gait.rollout import FALL_HEIGHT_M, FALL_TILT_DEG, N_OUTPUT_STEPS, Outcome
 
 
@@ -53,9 +53,7 @@ def simulate_reference(
         m = load_model(friction, restitution)
     else:
         m = model
-        fid = robot_info(m).floor_geom
-        m.geom_friction[fid, 0] = friction
-        m.geom_solref[fid] = np.asarray(floor_lib.solref(restitution))
+        set_floor(m, friction, restitution)
     info = robot_info(m)
     n_sub = info.n_substeps
     if ctrl is None:

@@ -70,14 +70,19 @@ def _cast(tree, dtype):
     return jax.tree_util.tree_map(f, tree)
 
 
-def with_floor(mx: mjx.Model, floor_geom: int, friction, restitution) -> mjx.Model:
-    """The model with the floor's friction and restitution set (traced values)."""
-    dtype = mx.geom_friction.dtype
+def with_floor(mx: mjx.Model, floor_pairs, friction, restitution) -> mjx.Model:
+    """The model with the floor's friction and restitution set (traced values).
+
+    Friction goes to both tangential entries of the floor pairs' friction,
+    restitution through ``floor.solref`` to their solref (SPEC §5).
+    """
+    dtype = mx.pair_friction.dtype
+    pairs = np.asarray(floor_pairs)
     friction = jnp.asarray(friction, dtype)
     ref = floor_lib.solref(jnp.asarray(restitution, dtype)).astype(dtype)
     return mx.replace(
-        geom_friction=mx.geom_friction.at[floor_geom, 0].set(friction),
-        geom_solref=mx.geom_solref.at[floor_geom].set(ref),
+        pair_friction=mx.pair_friction.at[pairs, :2].set(friction),
+        pair_solref=mx.pair_solref.at[pairs].set(ref),
     )
 
 
@@ -127,7 +132,7 @@ def make_rollout(
     def rollout(design, env) -> Outcome:
         design = jnp.asarray(design, dtype)
         env = jnp.asarray(env, dtype)
-        mx = with_floor(mx0, info.floor_geom, env[0], env[1])
+        mx = with_floor(mx0, info.floor_pairs, env[0], env[1])
         ctrl = joint_targets(design, info.timestep_s, duration).astype(dtype)
         ctrl = ctrl.reshape(n_output_steps, n_sub, -1)
 

@@ -34,7 +34,7 @@
 <mujoco model="khr2hv_like_biped">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="Euler" cone="elliptic" solver="Newton"
-          iterations="12" ls_iterations="8" tolerance="1e-10">
+          iterations="20" ls_iterations="8" tolerance="1e-10">
     <flag eulerdamp="enable"/>
   </option>
 
@@ -46,15 +46,18 @@
       <geom type="capsule" size="0.008"/>
     </default>
     <default class="collide">
-      <geom contype="1" conaffinity="0" condim="3"/>
+      <geom condim="3"/>
     </default>
+    <!-- The floor contact: every pair below uses these values; friction[0:2] and the
+         damping solref[1] are overwritten from the requested friction and restitution. -->
+    <pair condim="3" friction="0.1 0.1 0.005 0.0001 0.0001" solref="-40000 -283"
+          solreffriction="-40000 -1500" solimp="0.0001 0.95 0.0003 0.5 2"/>
   </default>
 
   <worldbody>
     <light pos="0 -0.4 1.2" dir="0 0.3 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" priority="1" condim="3"
-          contype="0" conaffinity="1" friction="0.1 0.005 0.0001"
-          solref="-40000 -200" solimp="0.9 0.9 0.001" rgba="0.35 0.4 0.45 1"/>
+          friction="0.1 0.005 0.0001" rgba="0.35 0.4 0.45 1"/>
 
     <body name="pelvis" pos="0 0 0.2159">
       <freejoint name="root"/>
@@ -107,6 +110,13 @@
       </body>
     </body>
   </worldbody>
+
+  <!-- Only these pairs collide (all geoms have contype = conaffinity = 0). -->
+  <contact>
+    <pair name="floor_r_sole" geom1="floor" geom2="r_sole"/>
+    <pair name="floor_l_sole" geom1="floor" geom2="l_sole"/>
+    <pair name="floor_torso" geom1="floor" geom2="torso"/>
+  </contact>
 
   <!-- Actuator order is the package's servo order (mjx_gait.model.ACTUATORS). -->
   <actuator>

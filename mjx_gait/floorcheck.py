@@ -1,0 +1,178 @@
+"""Measure the floor back in the engine: drop tests (restitution) and slide tests
+(friction), in C MuJoCo and in MJX, on the robot's own floor settings.
+
+Used by ``python -m mjx_gait.calibrate`` and by the physics tests; useful to
+check any edited MJCF.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+from mjx_gait import floor as floor_lib
+from mjx_gait._mjx import mjx
+
+DROP_DURATION_S = 0.35  #: long enough for the first rebound apex at e ≤ 0.8 from 50 mm
+SETTLE_DURATION_S = 0.5  #: time to come to rest on the floor
+GRAVITY = 9.81  #: [m/s²], MuJoCo's default |g|
+
+
+def _robot(robot):
+    if robot is None:
+        from mjx_gait.model import default_xml_path
+
+        robot = mujoco.MjModel.from_xml_path(default_xml_path())
+    return robot
+
+
+# ----------------------------------------------------------------- C MuJoCo
+
+
+def _bottom_trace_c(xml: str, duration_s: float, z0_override: float | None = None) -> np.ndarray:
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    if z0_override is not None:
+        d.qpos[2] = z0_override
+    n = int(round(duration_s / m.opt.timestep))
+    hz = floor_lib.DROP_BOX_HALF_M[2]
+    z = np.empty(n)
+    for i in range(n):
+        mujoco.mj_step(m, d)
+        z[i] = d.qpos[2] - hz
+    return z
+
+
+def measure_restitution_c(
+    restitution: float | None = None,
+    solref=None,
+    height_m: float = floor_lib.DROP_HEIGHT_M,
+    robot: mujoco.MjModel | None = None,
+) -> float:
+    """Restitution measured by the drop test in C MuJoCo.
+
+    Give either the requested ``restitution`` (through the calibrated map) or a
+    raw direct ``solref`` pair (−k, −b).
+    """
+    xml = floor_lib.drop_test_xml(
+        restitution if restitution is not None else 0.5,
+        height_m=height_m,
+        robot=_robot(robot),
+        solref_override=solref,
+    )
+    hz = floor_lib.DROP_BOX_HALF_M[2]
+    rest = _bottom_trace_c(xml, SETTLE_DURATION_S, z0_override=hz)[-1]
+    z = _bottom_trace_c(xml, DROP_DURATION_S)
+    return floor_lib.restitution_from_trace(z, rest, height_m)
+
+
+def slide_c(friction: float, push_ratio: float, restitution: float = 0.1, robot=None):
+    """Push the test box sideways with ``push_ratio``·μ m g for 1 s after it settles.
+
+    Returns:
+      (final speed [m/s], mean acceleration over the last 0.5 s [m/s²],
+      expected sliding acceleration (F − μ m g)/m [m/s²]).
+    """
+    xml = floor_lib.drop_test_xml(restitution, friction=friction, height_m=0.0, robot=_robot(robot))
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    n_settle = int(round(0.3 / m.opt.timestep))
+    n_push = int(round(1.0 / m.opt.timestep))
+    for _ in range(n_settle):
+        mujoco.mj_step(m, d)
+    mass = floor_lib.DROP_BOX_MASS_KG
+    force = push_ratio * friction * mass * GRAVITY
+    d.xfrc_applied[1, 0] = force
+    v = np.empty(n_push)
+    for i in range(n_push):
+        mujoco.mj_step(m, d)
+        v[i] = d.qvel[0]
+    acc = (v[-1] - v[n_push // 2 - 1]) / (0.5)
+    return float(v[-1]), float(acc), (force - friction * mass * GRAVITY) / mass
+
+
+# ---------------------------------------------------------------------- MJX
+
+
+def _mjx_box(restitution0: float, friction: float, height_m: float, dtype, robot):
+    from mjx_gait.rollout import put_model
+
+    xml = floor_lib.drop_test_xml(restitution0, friction=friction, height_m=height_m, robot=robot)
+    m = mujoco.MjModel.from_xml_string(xml)
+    mx = put_model(m, dtype)
+    return m, mx
+
+
+def measure_restitution_mjx(
+    restitutions, height_m: float = floor_lib.DROP_HEIGHT_M, dtype=jnp.float32, robot=None
+) -> np.ndarray:
+    """Restitution measured by the drop test in MJX, one drop per requested e (vmapped).
+
+    The floor's solref is set from each e through ``floor.solref`` on traced
+    values, as the evaluator does.
+    """
+    from mjx_gait.rollout import _cast
+
+    robot = _robot(robot)
+    m, mx = _mjx_box(0.5, 0.1, height_m, dtype, robot)
+    hz = floor_lib.DROP_BOX_HALF_M[2]
+    n_drop = int(round(DROP_DURATION_S / m.opt.timestep))
+    n_settle = int(round(SETTLE_DURATION_S / m.opt.timestep))
+
+    def trace(e, z0, n):
+        mxe = mx.replace(pair_solref=mx.pair_solref.at[0].set(floor_lib.solref(e).astype(dtype)))
+        d = _cast(mjx.make_data(mxe, impl="jax"), dtype)
+        d = d.replace(qpos=d.qpos.at[2].set(z0))
+
+        def step(d, _):
+            d = _cast(mjx.step(mxe, d), dtype)
+            return d, d.qpos[2] - hz
+
+        return jax.lax.scan(step, d, None, length=n)[1]
+
+    e = jnp.asarray(np.asarray(restitutions, float), dtype)
+    rest = jax.jit(jax.vmap(lambda e: trace(e, jnp.asarray(hz, dtype), n_settle)[-1]))(e)
+    z = jax.jit(jax.vmap(lambda e: trace(e, jnp.asarray(height_m + hz, dtype), n_drop)))(e)
+    z, rest = np.asarray(z, float), np.asarray(rest, float)
+    return np.array(
+        [floor_lib.restitution_from_trace(z[i], rest[i], height_m) for i in range(len(e))]
+    )
+
+
+def slide_mjx(frictions, push_ratios, restitution: float = 0.1, dtype=jnp.float32, robot=None):
+    """MJX version of ``slide_c``, vmapped over (friction, push_ratio) pairs.
+
+    Returns:
+      (final speeds, accelerations, expected accelerations), arrays like the inputs.
+    """
+    from mjx_gait.rollout import _cast
+
+    robot = _robot(robot)
+    m, mx = _mjx_box(restitution, 0.1, 0.0, dtype, robot)
+    n_settle = int(round(0.3 / m.opt.timestep))
+    n_push = int(round(1.0 / m.opt.timestep))
+    mass = floor_lib.DROP_BOX_MASS_KG
+
+    def run(mu, ratio):
+        mxf = mx.replace(pair_friction=mx.pair_friction.at[0, :2].set(mu))
+        d = _cast(mjx.make_data(mxf, impl="jax"), dtype)
+
+        def step(d, _):
+            d = _cast(mjx.step(mxf, d), dtype)
+            return d, d.qvel[0]
+
+        d, _ = jax.lax.scan(step, d, None, length=n_settle)
+        force = ratio * mu * mass * GRAVITY
+        d = d.replace(xfrc_applied=d.xfrc_applied.at[1, 0].set(force))
+        _, v = jax.lax.scan(step, d, None, length=n_push)
+        return v
+
+    mu = jnp.asarray(np.asarray(frictions, float), dtype)
+    ratio = jnp.asarray(np.asarray(push_ratios, float), dtype)
+    v = np.asarray(jax.jit(jax.vmap(run))(mu, ratio), float)
+    acc = (v[:, -1] - v[:, n_push // 2 - 1]) / 0.5
+    mu_np, r_np = np.asarray(frictions, float), np.asarray(push_ratios, float)
+    expected = (r_np * mu_np * mass * GRAVITY - mu_np * mass * GRAVITY) / mass
+    return v[:, -1], acc, expected

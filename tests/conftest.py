@@ -1,0 +1,88 @@
+"""Session set-up: two host CPU devices, the persistent compilation cache, shared evaluators.
+
+``runtime.configure`` runs here, before any test touches JAX, so the backend
+starts with 2 host devices (the 1-vs-2-device tests need them) and compiled
+programs are cached in ``.jax_cache/`` at the repository root (git-ignored).
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_flags = os.environ.get("XLA_FLAGS", "")
+if "xla_force_host_platform_device_count" not in _flags:
+    os.environ["XLA_FLAGS"] = (_flags + " --xla_force_host_platform_device_count=2").strip()
+
+from mjx_gait import runtime  # noqa: E402
+
+runtime.configure(cache_dir=os.environ.get(runtime.CACHE_ENV, os.path.join(ROOT, ".jax_cache")))
+
+import jax  # noqa: E402
+import jax.numpy as jnp  # noqa: E402
+
+import mjx_gait as mg  # noqa: E402
+
+jax.config.update("jax_enable_x64", True)  # float64 evaluators next to float32 ones
+
+STAND_SWAY = np.zeros((4, 5))
+STAND_SWAY[0, 2] = 7.5  # sway only: c_1 = 7.5 (its bounds are 5..10), every other entry 0
+
+# A forward walker (Y_d ≈ 200 mm) found by a quick simulated annealing on this model.
+WALKER = np.array(
+    [
+        [-1.0135735499386662, 0.0, 7.894613851807488, 0.0, 0.0],
+        [
+            3.1361230306854697,
+            10.51099198656629,
+            -8.614147693902295,
+            -0.743385949730249,
+            -0.10992058649507094,
+        ],
+        [
+            6.023231497784893,
+            -4.10138844618938,
+            -10.131492712939652,
+            -7.952534102872567,
+            -0.17464147864176813,
+        ],
+        [
+            -2.5997996235214167,
+            -3.652763812531196,
+            5.500142176582838,
+            0.791614845318354,
+            0.6479516379964894,
+        ],
+    ]
+)
+
+
+def blend(design, s):
+    """STAND_SWAY + s (design − STAND_SWAY): gentler versions of a gait (still in bounds)."""
+    return STAND_SWAY + s * (np.asarray(design) - STAND_SWAY)
+
+
+@pytest.fixture(scope="session")
+def devices():
+    devs = jax.local_devices()
+    assert len(devs) >= 2, f"tests need 2 host devices, got {devs}"
+    return devs
+
+
+@pytest.fixture(scope="session")
+def ev32():
+    """Float32 evaluator, full 4.8 s, over all (2) devices."""
+    return mg.make_evaluator()
+
+
+@pytest.fixture(scope="session")
+def ev64():
+    """Float64 evaluator, full 4.8 s, over all devices."""
+    return mg.make_evaluator(dtype=jnp.float64)
+
+
+@pytest.fixture(scope="session")
+def ev64_short():
+    """Float64 evaluator over 1.2 s (60 steps) for tests about logic."""
+    return mg.make_evaluator(dtype=jnp.float64, n_output_steps=60)
