@@ -17,7 +17,8 @@ if "xla_force_host_platform_device_count" not in _flags:
 
 from mjx_gait import runtime  # noqa: E402
 
-runtime.configure(cache_dir=os.environ.get(runtime.CACHE_ENV, os.path.join(ROOT, ".jax_cache")))
+os.environ.setdefault(runtime.CACHE_ENV, os.path.join(ROOT, ".jax_cache"))  # CLI subprocesses too
+runtime.configure(cache_dir=os.environ[runtime.CACHE_ENV])
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402

@@ -133,3 +133,25 @@ def test_model_found_when_installed_from_a_wheel(tmp_path):
     assert out.returncode == 0, out.stderr
     path, nu = out.stdout.split()
     assert path.startswith(str(site)) and nu == "10"
+
+
+TIMESTEP_TOL = (2.0, 2.0, 0.5)  # Y_d, X_d [mm], R_d [deg] when the timestep is halved
+
+
+@pytest.mark.slow
+def test_timestep_converged_on_reference_designs():
+    """Halving the 1 ms timestep barely moves the outputs (benchmarks/timestep_study.py)."""
+    from conftest import STAND_SWAY, WALKER, blend
+
+    designs = [mg.PRESETS[k] for k in ("paper-initial", "paper-sa483", "paper-ro738")]
+    designs += [STAND_SWAY, blend(WALKER, 0.5), WALKER]
+    for design in designs:
+        runs = []
+        for dt in (0.001, 0.0005):
+            m = mg.load_model(timestep_s=dt)
+            runs.append(mg.simulate_reference(design, model=m))
+        a, b = runs
+        assert a.n_s == b.n_s
+        assert abs(a.y_d - b.y_d) < TIMESTEP_TOL[0]
+        assert abs(a.x_d - b.x_d) < TIMESTEP_TOL[1]
+        assert abs(a.r_d - b.r_d) < TIMESTEP_TOL[2]

@@ -1,0 +1,124 @@
+"""Design files and results files: reading designs back, writing results atomically."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from mjx_gait.gait import LOWER, PRESETS, UPPER
+
+SCHEMA_VERSION = 1  #: version of the results.json layout
+COEFFS = "abcde"
+
+
+def versions() -> dict:
+    import jax
+    import mujoco
+
+    from mjx_gait import __version__
+
+    return {"mjx_gait": __version__, "mujoco": mujoco.__version__, "jax": jax.__version__}
+
+
+def check_design(design, where: str = "design", bounds: bool = True) -> np.ndarray:
+    """Validate one (4, 5) design [deg]: shape, finite, inside Eqs. 23–26 (naming the entry)."""
+    try:
+        d = np.asarray(design, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{where}: not a 4 x 5 array of numbers") from None
+    if d.shape != (4, 5):
+        raise ValueError(f"{where}: must be 4 x 5 (GF_1..GF_4 x a..e), got shape {d.shape}")
+    for i in range(4):
+        for j in range(5):
+            name = f"GF_{i + 1} {COEFFS[j]}_{i + 1}"
+            if not math.isfinite(d[i, j]):
+                raise ValueError(f"{where}: {name} is not finite")
+            if bounds and not (LOWER[i, j] - 1e-9 <= d[i, j] <= UPPER[i, j] + 1e-9):
+                raise ValueError(
+                    f"{where}: {name} = {d[i, j]:g} outside its bounds "
+                    f"[{LOWER[i, j]:g}, {UPPER[i, j]:g}] (Eqs. 23-26)"
+                )
+    return np.clip(d, LOWER, UPPER) if bounds else d
+
+
+def read_design(spec: str, bounds: bool = True) -> np.ndarray:
+    """A preset name or a JSON file: a 4 x 5 list, ``{"design": ...}``, or a results
+    file of ``python -m mjx_gait.sa`` / ``.robust`` (its best design; for a robust
+    run the robust one)."""
+    if spec in PRESETS:
+        return np.array(PRESETS[spec], dtype=float)
+    if not os.path.exists(spec):
+        raise ValueError(f"unknown preset or missing file {spec!r} (presets: {', '.join(PRESETS)})")
+    try:
+        with open(spec) as f:
+            data = json.load(f)
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{spec}: cannot read a design ({type(exc).__name__}: {exc})") from None
+    if isinstance(data, dict):
+        for path in (("robust", "best", "design"), ("best", "design"), ("design",)):
+            node = data
+            for key in path:
+                node = node.get(key) if isinstance(node, dict) else None
+            if node is not None:
+                data = node
+                break
+        else:
+            raise ValueError(f"{spec}: no 'design' or 'best.design' entry")
+    return check_design(data, where=spec, bounds=bounds)
+
+
+def write_json_atomic(path: str, obj) -> None:
+    """Write JSON so that ``path`` is either the old file or the complete new one:
+    temporary file in the same folder, fsync, rename.  NaN is refused."""
+    text = json.dumps(obj, indent=1, allow_nan=False) + "\n"
+    write_text_atomic(path, text)
+
+
+def write_text_atomic(path: str, text: str) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def check_out_dir(path: str) -> str:
+    """Create ``path`` if needed and make sure we can write there (one-line error if not)."""
+    try:
+        os.makedirs(path, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".probe-", delete=True)
+        probe.close()
+    except OSError as exc:
+        raise ValueError(f"cannot write to output folder {path!r}: {exc.strerror or exc}") from None
+    return path
+
+
+def outcome_dict(out, i=None) -> dict:
+    """Outcome fields (optionally element ``i``) as plain floats/ints for JSON."""
+
+    def get(name):
+        v = np.asarray(getattr(out, name))
+        return v if i is None else v[i]
+
+    return {
+        "y_d": round(float(get("y_d")), 4),
+        "x_d": round(float(get("x_d")), 4),
+        "r_d": round(float(get("r_d")), 4),
+        "z_h": round(float(get("z_h")), 4),
+        "n_s": int(get("n_s")),
+    }
+
+
+def design_list(design) -> list:
+    return [[round(float(v), 6) for v in row] for row in np.asarray(design)]

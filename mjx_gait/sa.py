@@ -1,0 +1,347 @@
+"""Deterministic gait optimisation (SPEC §6, paper §3.4–3.5, §4.1) and its CLI.
+
+    python -m mjx_gait.sa [--iterations 500] [--seed 0] [--method sa|pt]
+                          [--replicas 8] [--start paper-initial|FILE] [--out DIR]
+
+Runs simulated annealing (``--method sa``, one proposal per iteration as in the
+paper) or parallel tempering (``--method pt``: K replicas, K proposals per
+iteration in one batched evaluator call) on F = −Y_d + γP at the nominal floor
+(μ_1 = μ_2 = 0.1), records the Tab. 3 history (every iteration at which a new
+best feasible design appears), writes ``DIR/results.json`` and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from typing import NamedTuple
+
+import numpy as np
+
+from mjx_gait import results as res
+
+DEFAULTS = {
+    "iterations": 500,
+    "seed": 0,
+    "method": "sa",
+    "replicas": 8,
+    "start": "paper-initial",
+    "friction": 0.1,
+    "restitution": 0.1,
+    # annealing schedules (exponential in the iteration count), chosen on this model
+    # (README "Annealing"): start almost uniform over the box, end local
+    "t_start": 50.0,  # temperature at the first iteration [objective units: mm]
+    "t_end": 0.2,  # ... at the last
+    "step_start": 0.5,  # move size, fraction of each bound's width
+    "step_end": 0.02,
+    "move_prob": 1.0,  # probability that each free coefficient moves in a proposal
+    "ladder_ratio": 10.0,  # PT: hottest / coldest temperature
+}
+
+
+class Evaluation(NamedTuple):
+    """What an objective returns for a batch of N designs."""
+
+    value: np.ndarray  # (N,) objective F (inf for NaN)
+    feasible: np.ndarray  # (N,) bool
+    outcome: dict  # name -> (N,) arrays: the outputs to record in the history
+
+
+def deterministic_objective(evaluate, env=(0.1, 0.1), gamma: float = 1.0) -> Callable:
+    """F = −Y_d + γP (Eq. 16) of designs (N, 4, 5) on one floor, through ``evaluate``."""
+    import jax
+
+    from mjx_gait import objective as obj
+
+    @jax.jit
+    def score(out):
+        return obj.objective(out, gamma, evaluate.n_output_steps), obj.feasible(
+            out, evaluate.n_output_steps
+        )
+
+    def f(designs):
+        out = evaluate(np.asarray(designs), np.asarray(env, float))
+        value, ok = score(out)
+        fields = {k: np.asarray(getattr(out, k)) for k in ("y_d", "x_d", "r_d", "z_h", "n_s")}
+        return Evaluation(np.asarray(value), np.asarray(ok), fields)
+
+    return f
+
+
+def make_annealer(method: str, iterations: int, cfg: dict):
+    import optax
+
+    from mjx_gait import anneal
+
+    def expo(a, b):
+        return optax.exponential_decay(a, max(iterations, 1), b / a)
+
+    temp = expo(cfg["t_start"], cfg["t_end"])
+    step = expo(cfg["step_start"], cfg["step_end"])
+    if method == "sa":
+        return anneal.simulated_annealing(temp, step, move_prob=cfg["move_prob"])
+    if method == "pt":
+        return anneal.parallel_tempering(
+            cfg["replicas"], temp, step, cfg["ladder_ratio"], move_prob=cfg["move_prob"]
+        )
+    raise ValueError(f"unknown method {method!r} (sa or pt)")
+
+
+def run(
+    objective: Callable,
+    start,
+    *,
+    method: str = "sa",
+    iterations: int = 500,
+    seed: int = 0,
+    config: dict | None = None,
+    progress: bool = True,
+    label: str = "SA",
+) -> dict:
+    """Anneal from ``start`` for ``iterations``; returns the history and the bests.
+
+    ``objective(designs (N, 4, 5)) -> Evaluation``.  The history lists every
+    iteration (1-based; 0 = the start) at which a new best feasible design appeared.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    cfg = dict(DEFAULTS, **(config or {}))
+    kernel = make_annealer(method, iterations, cfg)
+    start = np.asarray(start, dtype=float)
+    k = cfg["replicas"] if method == "pt" else 1
+    first = objective(start[None])
+    state = kernel.init(jnp.asarray(start), first.value[0], first.feasible[0])
+    ask, tell = jax.jit(kernel.ask), jax.jit(kernel.tell)
+    key = jax.random.key(seed)
+    history = []
+    best_outcome = {n: v[0] for n, v in first.outcome.items()}
+    best_feasible = bool(first.feasible[0])
+    best_iteration = 0
+    if best_feasible:
+        history.append(_row(0, first, 0))
+    bar = _progress(iterations, label, progress)
+    n_rollouts = 1
+    for it in range(1, iterations + 1):
+        key, k1, k2 = jax.random.split(key, 3)
+        x = np.asarray(ask(k1, state))
+        xs = x if method == "pt" else x[None]
+        ev = objective(xs)
+        n_rollouts += k
+        if method == "pt":
+            state, info = tell(k2, state, jnp.asarray(xs), ev.value, ev.feasible)
+            j = int(info.best_proposal)
+        else:
+            state, info = tell(k2, state, jnp.asarray(x), ev.value[0], ev.feasible[0])
+            j = 0
+        if bool(info.new_best_feasible):
+            history.append(_row(it, ev, j))
+            best_outcome = {n: v[j] for n, v in ev.outcome.items()}
+            best_feasible, best_iteration = True, it
+        elif not best_feasible:
+            i = int(np.argmin(ev.value))
+            if ev.value[i] <= float(state.best_value) and ev.value[i] < np.inf:
+                best_outcome = {n: v[i] for n, v in ev.outcome.items()}
+                best_iteration = it
+        if bar is not None:
+            bar.update(1)
+            if best_feasible:
+                bar.set_postfix(best_Yd=f"{history[-1]['y_d']:.1f} mm", feasible=len(history))
+            else:
+                bar.set_postfix(best_F=f"{float(state.best_value):.1f}", feasible=0)
+    if bar is not None:
+        bar.close()
+    design = state.feasible_design if best_feasible else state.best_design
+    return {
+        "history": history,
+        "best": {
+            "design": res.design_list(np.asarray(design)),
+            "outcome": _clean_outcome(best_outcome),
+            "feasible": best_feasible,
+            "iteration": best_iteration,
+            "objective": round(
+                float(state.feasible_value if best_feasible else state.best_value), 4
+            ),
+        },
+        "first_feasible_iteration": history[0]["iteration"] if history else None,
+        "rollouts": n_rollouts,
+    }
+
+
+def _clean_outcome(o: dict) -> dict:
+    return {
+        "y_d": round(float(o["y_d"]), 4),
+        "x_d": round(float(o["x_d"]), 4),
+        "r_d": round(float(o["r_d"]), 4),
+        "z_h": round(float(o["z_h"]), 4),
+        "n_s": int(o["n_s"]),
+    }
+
+
+def _row(it: int, ev: Evaluation, j: int) -> dict:
+    row = {"iteration": it}
+    row.update(_clean_outcome({n: v[j] for n, v in ev.outcome.items()}))
+    row["objective"] = round(float(ev.value[j]), 4)
+    return row
+
+
+def _progress(total, label, enabled):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=label, unit="it", dynamic_ncols=True)
+
+
+def format_history(history: list, title: str = "Feasible results (Tab. 3)") -> str:
+    lines = [
+        title,
+        f"{'Run':>5} {'Y_d':>8} {'X_d':>8} {'R_d':>7} {'Z_h':>7} {'N_s':>4}  Feasibility",
+    ]
+    for r in history:
+        lines.append(
+            f"{r['iteration']:5d} {r['y_d']:8.1f} {r['x_d']:8.1f} {r['r_d']:7.1f} "
+            f"{r['z_h']:7.1f} {r['n_s']:4d}  Feasible"
+        )
+    if not history:
+        lines.append("  (no feasible design found)")
+    return "\n".join(lines)
+
+
+def format_design(design, title: str) -> str:
+    d = np.asarray(design)
+    lines = [title, f"{'Function':8s} " + " ".join(f"{c + '_i':>7s}" for c in "abcde")]
+    for i in range(4):
+        lines.append(f"GF_{i + 1:<5d} " + " ".join(f"{v:7.1f}" for v in d[i]))
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- CLI
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {v}")
+    return v
+
+
+def add_common_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, default=DEFAULTS["seed"], help="PRNG seed (default 0)")
+    p.add_argument(
+        "--method",
+        choices=("sa", "pt"),
+        default=DEFAULTS["method"],
+        help="sa: the paper's one-proposal SA; pt: parallel tempering",
+    )
+    p.add_argument(
+        "--replicas",
+        type=positive_int,
+        default=DEFAULTS["replicas"],
+        help="PT replicas K (proposals per iteration), default 8",
+    )
+    p.add_argument(
+        "--start",
+        default=DEFAULTS["start"],
+        help="preset name or design/results JSON file (default paper-initial)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+class ArgParser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit code 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def parse_args(argv):
+    p = ArgParser(prog="python -m mjx_gait.sa", description=__doc__.split("\n\n")[0])
+    p.add_argument(
+        "--iterations",
+        type=positive_int,
+        default=DEFAULTS["iterations"],
+        help="iterations (default 500, the paper's)",
+    )
+    p.add_argument("--out", default="runs/sa", help="output folder (default runs/sa)")
+    add_common_args(p)
+    args = p.parse_args(argv)
+    if args.method == "pt" and args.replicas < 2:
+        p.error("--replicas must be >= 2 for --method pt")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    try:
+        start = res.read_design(args.start)
+        res.check_out_dir(args.out)
+    except ValueError as exc:
+        print(f"python -m mjx_gait.sa: error: {exc}", file=sys.stderr)
+        return 2
+    from mjx_gait import runtime
+
+    runtime.configure()
+    import mjx_gait as mg
+
+    t0 = time.perf_counter()
+    evaluate = mg.make_evaluator()
+    objective = deterministic_objective(evaluate, (DEFAULTS["friction"], DEFAULTS["restitution"]))
+    cfg = dict(
+        DEFAULTS,
+        iterations=args.iterations,
+        seed=args.seed,
+        method=args.method,
+        replicas=args.replicas,
+        start=args.start,
+    )
+    out = run(
+        objective,
+        start,
+        method=args.method,
+        iterations=args.iterations,
+        seed=args.seed,
+        config=cfg,
+        progress=not args.no_progress,
+        label=args.method.upper(),
+    )
+    wall = time.perf_counter() - t0
+    doc = {
+        "schema_version": res.SCHEMA_VERSION,
+        "kind": "sa",
+        "config": cfg,
+        "seed": args.seed,
+        "versions": res.versions(),
+        "start": {"design": res.design_list(start)},
+        **out,
+    }
+    import os
+
+    res.write_json_atomic(os.path.join(args.out, "results.json"), doc)
+    res.write_json_atomic(
+        os.path.join(args.out, "run.json"),
+        {
+            "wall_s": round(wall, 2),
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "devices": evaluate.n_devices,
+        },
+    )
+    print(format_history(out["history"]))
+    b = out["best"]
+    print(format_design(b["design"], "Best design (Tab. 4 layout) [deg]"))
+    o = b["outcome"]
+    print(
+        f"best: Y_d {o['y_d']:.1f} mm, X_d {o['x_d']:.1f} mm, R_d {o['r_d']:.1f} deg, "
+        f"Z_h {o['z_h']:.1f} mm, N_s {o['n_s']}, {'feasible' if b['feasible'] else 'NOT feasible'}"
+        f" (iteration {b['iteration']}); first feasible at {out['first_feasible_iteration']}; "
+        f"{out['rollouts']} rollouts in {wall:.0f} s"
+    )
+    print(f"wrote {os.path.join(args.out, 'results.json')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,93 @@
+"""``python -m mjx_gait.sa`` as a user runs it: a short run, its files, and bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import mjx_gait as mg
+from mjx_gait import results as res
+
+
+def run_cli(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "mjx_gait.sa", "--no-progress", *args],
+        capture_output=True, text=True, cwd=cwd, timeout=900,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def short_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sa")
+    proc = run_cli("--iterations", "3", "--seed", "1", "--out", str(out))
+    return out, proc
+
+
+def test_short_run_writes_results(short_run):
+    out, proc = short_run
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["schema_version"] == res.SCHEMA_VERSION and doc["kind"] == "sa"
+    assert doc["config"]["iterations"] == 3 and doc["seed"] == 1
+    assert set(doc["versions"]) == {"mjx_gait", "mujoco", "jax"}
+    best = doc["best"]
+    assert np.asarray(best["design"]).shape == (4, 5)
+    assert set(best["outcome"]) == {"y_d", "x_d", "r_d", "z_h", "n_s"}
+    assert isinstance(best["feasible"], bool)
+    assert doc["rollouts"] == 4  # the start and three proposals
+    assert "Feasible results (Tab. 3)" in proc.stdout
+    assert "wall_s" in json.loads((out / "run.json").read_text())
+    assert "wall_s" not in doc  # timing kept apart from the results
+
+
+def test_results_design_reads_back(short_run):
+    out, _ = short_run
+    d = res.read_design(str(out / "results.json"))
+    assert d.shape == (4, 5) and mg.gait.in_bounds(d)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--iterations", "0"], "must be > 0"),
+        (["--iterations", "ten"], "whole number"),
+        (["--start", "paper-nope"], "unknown preset"),
+        (["--method", "pt", "--replicas", "1"], "replicas"),
+        (["--method", "ga"], "invalid choice"),
+    ],
+)
+def test_bad_input_one_line_exit_2(args, message, tmp_path):
+    proc = run_cli(*args, "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert message in lines[-1] and "Traceback" not in proc.stderr
+
+
+def test_bad_design_files(tmp_path):
+    cases = {
+        "shape.json": [[1, 2, 3]],
+        "nan.json": {"design": [[0, 0, float("nan"), 0, 0]] + [[0] * 5] * 3},
+        "bounds.json": [[0, 0, 12.0, 0, 0]] + mg.PRESETS["paper-initial"][1:].tolist(),
+    }
+    for name, data in cases.items():
+        (tmp_path / name).write_text(json.dumps(data))
+    (tmp_path / "broken.json").write_text("{not json")
+    expect = {
+        "shape.json": "4 x 5",
+        "nan.json": "not finite",
+        "bounds.json": "GF_1 c_1 = 12 outside its bounds [5, 10]",
+        "broken.json": "cannot read",
+    }
+    for name, message in expect.items():
+        proc = run_cli("--start", str(tmp_path / name), "--out", str(tmp_path / "o"))
+        assert proc.returncode == 2, name
+        assert message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_unwritable_output_folder(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = run_cli("--out", str(blocker / "sub"))
+    assert proc.returncode == 2 and "cannot write to output folder" in proc.stderr
