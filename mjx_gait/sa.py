@@ -36,6 +36,7 @@ DEFAULTS = {
     "t_end": 0.2,  # ... at the last
     "step_start": 0.5,  # move size, fraction of each bound's width
     "step_end": 0.02,
+    "explore_fraction": 0.5,  # fraction of the run held at the starting T and step
     "move_prob": 1.0,  # probability that each free coefficient moves in a proposal
     "ladder_ratio": 10.0,  # PT: hottest / coldest temperature
 }
@@ -75,8 +76,11 @@ def make_annealer(method: str, iterations: int, cfg: dict):
 
     from mjx_gait import anneal
 
-    def expo(a, b):
-        return optax.exponential_decay(a, max(iterations, 1), b / a)
+    hold = int(round(cfg["explore_fraction"] * iterations))
+
+    def expo(a, b):  # hold at a, then decay exponentially to b at the last iteration
+        decay = optax.exponential_decay(a, max(iterations - hold, 1), b / a)
+        return optax.join_schedules([optax.constant_schedule(a), decay], [hold])
 
     temp = expo(cfg["t_start"], cfg["t_end"])
     step = expo(cfg["step_start"], cfg["step_end"])
@@ -121,7 +125,7 @@ def run(
     best_feasible = bool(first.feasible[0])
     best_iteration = 0
     if best_feasible:
-        history.append(_row(0, first, 0))
+        history.append(dict(_row(0, first, 0), rollouts=1))
     bar = _progress(iterations, label, progress)
     n_rollouts = 1
     for it in range(1, iterations + 1):
@@ -137,7 +141,7 @@ def run(
             state, info = tell(k2, state, jnp.asarray(x), ev.value[0], ev.feasible[0])
             j = 0
         if bool(info.new_best_feasible):
-            history.append(_row(it, ev, j))
+            history.append(dict(_row(it, ev, j), rollouts=n_rollouts))
             best_outcome = {n: v[j] for n, v in ev.outcome.items()}
             best_feasible, best_iteration = True, it
         elif not best_feasible:

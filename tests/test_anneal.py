@@ -186,3 +186,34 @@ def test_penalties_hand_computed():
     np.testing.assert_allclose(np.asarray(obj.penalty(out)), [31.5, 0.0], atol=1e-5)
     np.testing.assert_allclose(np.asarray(obj.objective(out)), [-68.5, -50.0], atol=1e-5)
     assert obj.feasible(out).tolist() == [False, True]
+
+
+def _toy_objective(designs):
+    """Stand-in for the robot: 'walks' Y_d = 100 − 100·quadratic, feasible when close."""
+    from mjx_gait.sa import Evaluation
+
+    q = np.asarray(shifted_quadratic(jnp.asarray(designs)))
+    y = 100.0 - 100.0 * q
+    ok = q < 0.5
+    out = {"y_d": y, "x_d": 0 * y, "r_d": 0 * y, "z_h": 0 * y + 215.9, "n_s": np.full(len(y), 240)}
+    return Evaluation(np.where(ok, -y, -y + 50.0), ok, out)
+
+
+@pytest.mark.parametrize("method", ["sa", "pt"])
+def test_driver_history_and_best(method):
+    from mjx_gait import sa
+
+    cfg = {"t_start": 5.0, "t_end": 0.01, "step_start": 0.2, "step_end": 0.01, "replicas": 4}
+    r = sa.run(_toy_objective, mg.PRESETS["paper-initial"], method=method, iterations=150,
+               seed=3, config=cfg, progress=False)  # fmt: skip
+    h = r["history"]
+    assert r["best"]["feasible"] and len(h) >= 2
+    its = [row["iteration"] for row in h]
+    assert its == sorted(its) and r["first_feasible_iteration"] == its[0]
+    ys = [row["y_d"] for row in h]
+    assert all(b > a for a, b in zip(ys, ys[1:], strict=False))  # each row a new best
+    assert r["best"]["outcome"]["y_d"] == pytest.approx(ys[-1])
+    assert r["rollouts"] == 1 + 150 * (4 if method == "pt" else 1)
+    again = sa.run(_toy_objective, mg.PRESETS["paper-initial"], method=method, iterations=150,
+                   seed=3, config=cfg, progress=False)  # fmt: skip
+    assert again == r  # same seed, same everything
