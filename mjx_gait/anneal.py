@@ -115,6 +115,17 @@ class Annealer(NamedTuple):
     step: Callable
 
 
+def _chain(ask, tell):
+    def step(key, state, objective):
+        """ask → ``objective(proposal) -> (F, feasible)`` → tell (a pure JAX objective)."""
+        k1, k2 = jax.random.split(key)
+        x = ask(k1, state)
+        f, ok = objective(x)
+        return tell(k2, state, x, f, ok)
+
+    return step
+
+
 def _update_bests(state_best, state_best_v, feas_d, feas_v, x, f, ok):
     better = f < state_best_v
     best_d = jnp.where(better[..., None, None], x, state_best)
@@ -181,14 +192,7 @@ def simulated_annealing(
     def tell(key, state, proposal, value, feasible):
         return tell_with_draws(jax.random.uniform(key), state, proposal, value, feasible)
 
-    def step(key, state, objective):
-        """ask → ``objective(design) -> (F, feasible)`` → tell."""
-        k1, k2 = jax.random.split(key)
-        x = ask(k1, state)
-        f, ok = objective(x)
-        return tell(k2, state, x, f, ok)
-
-    return Annealer(init, ask, tell, tell_with_draws, step)
+    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell))
 
 
 class PTState(NamedTuple):
@@ -310,11 +314,4 @@ def parallel_tempering(
             values, feasible,
         )  # fmt: skip
 
-    def step(key, state, objective):
-        """ask → ``objective(designs (K, 4, 5)) -> (F (K,), feasible (K,))`` → tell."""
-        k1, k2 = jax.random.split(key)
-        x = ask(k1, state)
-        f, ok = objective(x)
-        return tell(k2, state, x, f, ok)
-
-    return Annealer(init, ask, tell, tell_with_draws, step)
+    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell))

@@ -206,16 +206,9 @@ def check_floor(friction, restitution) -> None:
     """Raise ``ValueError`` unless friction > 0 and restitution ∈ (0, 1), all finite."""
     f = np.asarray(friction, dtype=float)
     r = np.asarray(restitution, dtype=float)
-    if not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ValueError(f"friction must be finite and > 0, got {_show(f)}")
-    if not np.all(np.isfinite(r)) or np.any((r <= 0) | (r >= 1)):
-        raise ValueError(f"restitution must be finite and in (0, 1), got {_show(r)}")
-
-
-def _show(a: np.ndarray) -> str:
-    bad = a.ravel()
-    return (
-        f"{bad[0]:g}"
-        if bad.size == 1
-        else f"array with min {np.nanmin(bad):g}, max {np.nanmax(bad):g}"
-    )
+    bad_f = ~np.isfinite(f) | (f <= 0)
+    if np.any(bad_f):
+        raise ValueError(f"friction must be finite and > 0, got {f[bad_f].ravel()[0]:g}")
+    bad_r = ~np.isfinite(r) | (r <= 0) | (r >= 1)
+    if np.any(bad_r):
+        raise ValueError(f"restitution must be finite and in (0, 1), got {r[bad_r].ravel()[0]:g}")
