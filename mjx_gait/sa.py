@@ -13,6 +13,7 @@ best feasible design appears), writes ``DIR/results.json`` and prints the table.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -322,8 +323,6 @@ def main(argv=None) -> int:
         "start": {"design": res.design_list(start)},
         **out,
     }
-    import os
-
     res.write_json_atomic(os.path.join(args.out, "results.json"), doc)
     res.write_json_atomic(
         os.path.join(args.out, "run.json"),
