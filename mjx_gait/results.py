@@ -104,19 +104,14 @@ def check_out_dir(path: str) -> str:
     return path
 
 
-def outcome_dict(out, i=None) -> dict:
-    """Outcome fields (optionally element ``i``) as plain floats/ints for JSON."""
-
-    def get(name):
-        v = np.asarray(getattr(out, name))
-        return v if i is None else v[i]
-
+def outcome_dict(o) -> dict:
+    """One outcome (a mapping of y_d, x_d, r_d, z_h, n_s scalars) as plain JSON numbers."""
     return {
-        "y_d": round(float(get("y_d")), 4),
-        "x_d": round(float(get("x_d")), 4),
-        "r_d": round(float(get("r_d")), 4),
-        "z_h": round(float(get("z_h")), 4),
-        "n_s": int(get("n_s")),
+        "y_d": round(float(o["y_d"]), 4),
+        "x_d": round(float(o["x_d"]), 4),
+        "r_d": round(float(o["r_d"]), 4),
+        "z_h": round(float(o["z_h"]), 4),
+        "n_s": int(o["n_s"]),
     }
 
 

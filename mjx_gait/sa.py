@@ -163,7 +163,7 @@ def run(
         "history": history,
         "best": {
             "design": res.design_list(np.asarray(design)),
-            "outcome": _clean_outcome(best_outcome),
+            "outcome": res.outcome_dict(best_outcome),
             "feasible": best_feasible,
             "iteration": best_iteration,
             "objective": round(
@@ -175,19 +175,9 @@ def run(
     }
 
 
-def _clean_outcome(o: dict) -> dict:
-    return {
-        "y_d": round(float(o["y_d"]), 4),
-        "x_d": round(float(o["x_d"]), 4),
-        "r_d": round(float(o["r_d"]), 4),
-        "z_h": round(float(o["z_h"]), 4),
-        "n_s": int(o["n_s"]),
-    }
-
-
 def _row(it: int, ev: Evaluation, j: int) -> dict:
     row = {"iteration": it}
-    row.update(_clean_outcome({n: v[j] for n, v in ev.outcome.items()}))
+    row.update(res.outcome_dict({n: v[j] for n, v in ev.outcome.items()}))
     row["objective"] = round(float(ev.value[j]), 4)
     return row
 

@@ -51,8 +51,9 @@ def test_sa_finds_minimum_of_shifted_quadratic():
         np.asarray(state.best_design)[mg.FREE], np.asarray(TARGET)[mg.FREE],
         atol=0.05 * float(jnp.max(WIDTH)),
     )  # fmt: skip
-    assert bool(jnp.all(info.accepted[-100:] | ~info.accepted[-100:]))  # info per step
     assert info.temperature.shape == (4000,)
+    # cooling: far fewer moves are accepted at the end than at the start
+    assert float(jnp.mean(info.accepted[-500:])) < 0.5 * float(jnp.mean(info.accepted[:500]))
 
 
 def test_sa_beats_random_search_on_rastrigin_17d():

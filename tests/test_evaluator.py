@@ -102,6 +102,16 @@ def test_env_shapes_and_common_perturbations(ev64_short):
     assert abs(float(grid.y_d[1, 0]) - float(grid.y_d[1, 1])) > 1e-3
 
 
+def test_evaluator_composes_under_jit(ev64_short):
+    """Inside a user's jit (on tracers) it skips the host-side checks, same numbers."""
+    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), blend(WALKER, 0.25)])
+    env = np.array([0.1, 0.1])
+    inside = jax.jit(lambda d, e: ev64_short(d, e).y_d)(designs, env)
+    np.testing.assert_allclose(
+        np.asarray(inside), np.asarray(ev64_short(designs, env).y_d), atol=SAME_TOL
+    )
+
+
 def test_trajectory_output():
     ev = mg.make_evaluator(trajectory=True, n_output_steps=30)
     out = ev(STAND_SWAY[None], [0.1, 0.1])
