@@ -19,17 +19,18 @@ import os
 import subprocess
 import sys
 
+from mjx_gait import sa
+
 
 def run_one(method, seed, iterations, replicas, out, reuse):
     path = os.path.join(out, "results.json")
     if reuse and os.path.exists(path):
         doc = json.load(open(path))
+        want = dict(sa.DEFAULTS, iterations=iterations, method=method, seed=seed)
+        if method == "pt":
+            want["replicas"] = replicas
         cfg = doc["config"]
-        if (
-            cfg["iterations"] == iterations
-            and cfg["method"] == method
-            and (method == "sa" or cfg["replicas"] == replicas)
-        ):
+        if all(cfg.get(k) == v for k, v in want.items() if k != "replicas" or method == "pt"):
             return doc, json.load(open(os.path.join(out, "run.json")))
     cmd = [sys.executable, "-m", "mjx_gait.sa", "--no-progress", "--method", method,
            "--seed", str(seed), "--iterations", str(iterations), "--replicas", str(replicas),

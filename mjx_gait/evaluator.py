@@ -14,6 +14,9 @@ env shape           meaning                                     leaves
                     (common random numbers)
 ==================  ==========================================  ===========
 
+With further uncertain parameters (``make_evaluator(params=...)``, see
+``rollout.Parameter``) the last axis holds one value per parameter instead of 2.
+
 Internally the B·P (design, floor) pairs are flattened into one batch,
 padded to a multiple of the device count, vmapped, and split over all local
 devices with ``jax.shard_map`` (one shard per CPU core when entry points call
@@ -32,9 +35,8 @@ import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-from mjx_gait import floor as floor_lib
 from mjx_gait.model import load_model, robot_info
-from mjx_gait.rollout import N_OUTPUT_STEPS, Outcome, make_rollout
+from mjx_gait.rollout import FLOOR, N_OUTPUT_STEPS, Outcome, make_rollout
 
 
 def _is_tracer(x) -> bool:
@@ -65,12 +67,18 @@ def check_designs(designs) -> np.ndarray:
     return d
 
 
-def check_env(env, n_designs: int) -> np.ndarray:
-    """Validate floors ``env`` against B designs; returns it as (B or 1, P or 0, 2)."""
-    e = np.asarray(env, dtype=float)
-    if e.shape[-1:] != (2,) or e.ndim not in (1, 2, 3):
+def check_env(env, n_designs: int, params=FLOOR) -> np.ndarray:
+    """Validate floors ``env`` against B designs and the uncertain ``params``
+    (default friction, restitution); returns it as numpy (n,), (B, n) or (B|1, P, n)."""
+    n = len(params)
+    names = ", ".join(p.name for p in params)
+    try:
+        e = np.asarray(env, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"env must be an array of ({names}) values") from None
+    if e.shape[-1:] != (n,) or e.ndim not in (1, 2, 3):
         raise ValueError(
-            f"env must be (2,), (B, 2), (B, P, 2) or (1, P, 2) of (friction, restitution); "
+            f"env must be ({n},), (B, {n}), (B, P, {n}) or (1, P, {n}) of ({names}); "
             f"got shape {e.shape}"
         )
     if e.ndim == 2 and e.shape[0] != n_designs:
@@ -82,7 +90,9 @@ def check_env(env, n_designs: int) -> np.ndarray:
         raise ValueError(f"env (B, P, 2) needs B = {n_designs} or 1, got {e.shape}")
     if e.ndim == 3 and e.shape[1] == 0:
         raise ValueError("env has no floors (P = 0)")
-    floor_lib.check_floor(e[..., 0], e[..., 1])
+    for i, p in enumerate(params):
+        if p.check is not None:
+            p.check(e[..., i])
     return e
 
 
@@ -93,9 +103,12 @@ class Evaluator:
       model: the ``mujoco.MjModel`` (floor values are replaced per call).
       dtype: float32 or float64.
       rollout: the pure single-rollout function ``rollout(design, env) -> Outcome``
-        (``design`` (4, 5) deg, ``env`` (2,)), for ``jax.vmap``/``jax.jacfwd``
+        (``design`` (4, 5) deg, ``env`` (n_params,)), for ``jax.vmap``/``jax.jacfwd``
         in your own studies.
+      params: the uncertain parameters (``rollout.Parameter``) each env row holds.
       devices: the devices the batch is split over.
+
+    ``Evaluator.from_rollout`` wraps any other rollout function the same way.
     """
 
     def __init__(
@@ -106,20 +119,63 @@ class Evaluator:
         trajectory: bool = False,
         n_output_steps: int = N_OUTPUT_STEPS,
         devices=None,
+        params=FLOOR,
     ):
         self.model = model
-        self.dtype = resolve_dtype(dtype)
         self.info = robot_info(model)
+        self.trajectory = trajectory
+        self._setup(dtype, n_output_steps, devices, params)
+        self.rollout = make_rollout(
+            model,
+            self.info,
+            self.dtype,
+            trajectory=trajectory,
+            n_output_steps=self.n_output_steps,
+            params=self.params,
+        )
+        self.map = self.batch_map(self.rollout)
+
+    @classmethod
+    def from_rollout(
+        cls, rollout, *, params, n_output_steps: int = N_OUTPUT_STEPS, dtype=jnp.float32,
+        devices=None,
+    ) -> Evaluator:  # fmt: skip
+        """An evaluator around any pure ``rollout(design (4, 5), env (n,)) -> Outcome``
+        (e.g. an analytic stand-in, or your own MJX model): the same batching,
+        sharding, FOSM and Monte Carlo machinery, without the bundled robot."""
+        self = cls.__new__(cls)
+        self.model, self.info, self.trajectory = None, None, False
+        self._setup(dtype, n_output_steps, devices, params)
+        self.rollout = rollout
+        self.map = self.batch_map(rollout)
+        return self
+
+    def _setup(self, dtype, n_output_steps, devices, params):
+        self.dtype = resolve_dtype(dtype)
+        self.params = tuple(params)
+        if not self.params:
+            raise ValueError("params must name at least one uncertain parameter")
         self.n_output_steps = int(n_output_steps)
         if self.n_output_steps < 1:
             raise ValueError(f"n_output_steps must be >= 1, got {n_output_steps}")
-        self.trajectory = trajectory
         self.devices = list(devices) if devices is not None else jax.local_devices()
         self.mesh = Mesh(np.array(self.devices), ("batch",))
-        self.rollout = make_rollout(
-            model, self.info, self.dtype, trajectory=trajectory, n_output_steps=self.n_output_steps
-        )
-        self.map = self.batch_map(self.rollout)
+        self._maps = {}  # further batch maps (e.g. values + Jacobians), built on first use
+
+    @property
+    def n_params(self) -> int:
+        return len(self.params)
+
+    @property
+    def nominal(self) -> np.ndarray:
+        """Nominal value of each uncertain parameter, (n_params,)."""
+        return np.array([p.nominal for p in self.params], dtype=float)
+
+    def cached_map(self, name: str, fn):
+        """``batch_map(fn)`` built once per evaluator under ``name`` (one compile per shape)."""
+        if name not in self._maps:
+            self._maps[name] = self.batch_map(fn)
+        return self._maps[name]
 
     @property
     def n_devices(self) -> int:
@@ -144,15 +200,15 @@ class Evaluator:
             d, e = jnp.asarray(designs), jnp.asarray(env)
         else:
             d = check_designs(designs)
-            e = check_env(env, d.shape[0])
-        b = d.shape[0]
+            e = check_env(env, d.shape[0], self.params)
+        b, n = d.shape[0], self.n_params
         if e.ndim == 1:
-            e = jnp.broadcast_to(e, (b, 2))
+            e = jnp.broadcast_to(e, (b, n))
         if e.ndim == 2:
             return jnp.asarray(d, self.dtype), jnp.asarray(e, self.dtype), (b,)
         p = e.shape[1]
         dd = jnp.repeat(jnp.asarray(d, self.dtype), p, axis=0)
-        ee = jnp.broadcast_to(jnp.asarray(e, self.dtype), (b, p, 2)).reshape(b * p, 2)
+        ee = jnp.broadcast_to(jnp.asarray(e, self.dtype), (b, p, n)).reshape(b * p, n)
         return dd, ee, (b, p)
 
     def run_flat(self, fn_map, *args):
@@ -181,6 +237,7 @@ def make_evaluator(
     trajectory: bool = False,
     n_output_steps: int = N_OUTPUT_STEPS,
     devices=None,
+    params=FLOOR,
 ) -> Evaluator:
     """Build the batched evaluator for the bundled robot (or ``model``/``xml_path``).
 
@@ -192,9 +249,16 @@ def make_evaluator(
       trajectory: also return the centre-of-mass trajectory ``com`` (B[, P], 240, 3) mm.
       n_output_steps: 0.02 s steps per rollout (240 = the paper's 4.8 s).
       devices: devices to shard over (default: all local devices).
+      params: the uncertain parameters each ``env`` row holds (default
+        ``FLOOR`` = (friction, restitution)); see ``rollout.Parameter``.
     """
     if model is None:
         model = load_model(xml_path=xml_path)
     return Evaluator(
-        model, dtype=dtype, trajectory=trajectory, n_output_steps=n_output_steps, devices=devices
+        model,
+        dtype=dtype,
+        trajectory=trajectory,
+        n_output_steps=n_output_steps,
+        devices=devices,
+        params=params,
     )

@@ -76,11 +76,24 @@ PAPER_RO738 = np.array(  # Tab. 7
     ]
 )
 
+# The deterministic optimum of ``python -m mjx_gait.sa`` (seed 0, defaults) on the
+# bundled robot: Y_d 194.7 mm, X_d 16.9 mm, R_d 4.5 deg, N_s 240 at (0.1, 0.1), found at
+# iteration 415.  The paper's own designs fall in this model; this one walks.
+MJX_SA0 = np.array(
+    [
+        [3.362637, 0.0, 6.921435, 0.0, 0.0],
+        [2.33052, 11.591763, -8.145595, -0.414813, -0.047227],
+        [4.387811, -0.471154, -8.185434, -8.514475, -0.473266],
+        [-3.58441, -3.438126, 7.092698, 1.764129, 1.202925],
+    ]
+)
+
 #: Named designs (4, 5) [deg], read-only; ``PRESETS[name][None]`` is a batch of one.
 PRESETS: dict[str, np.ndarray] = {
     "paper-initial": PAPER_INITIAL,
     "paper-sa483": PAPER_SA483,
     "paper-ro738": PAPER_RO738,
+    "mjx-sa0": MJX_SA0,
 }
 for _v in PRESETS.values():
     _v.setflags(write=False)

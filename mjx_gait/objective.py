@@ -60,3 +60,69 @@ def feasible(out, n_steps: int = N_OUTPUT_STEPS):
     c = constraints(out, n_steps)
     ok = (c.g1 <= 0) & (c.g2 <= 0) & (c.g3 <= 0) & (c.h1 == 0)
     return ok & _finite(out)
+
+
+# ------------------------------------------------------------------ robust (SPEC §7)
+
+K_SIGMA = 3.0  #: constraint margin in standard deviations (3σ, SPEC §7)
+
+
+class RobustWeights(NamedTuple):
+    """Weights of the robust objective f (Eq. 28) and its constraint margin.
+
+    f = (w_mu/s_mu) μ_Yd + variance_sign · (w_var/s_var) σ²_Yd is maximised
+    (F = −f + γP is minimised).  ``variance_sign = −1`` penalises the variance
+    (robust design, our default); ``+1`` is the printed Eq. 28 (preset
+    ``paper-eq28``), which rewards it (SPEC §9.3).
+    """
+
+    w_mu: float = 1.0
+    s_mu: float = 1.0  # [mm]
+    w_var: float = 1.0
+    s_var: float = 1.0  # [mm²]
+    variance_sign: float = -1.0
+    k_sigma: float = K_SIGMA
+
+
+DEFAULT_WEIGHTS = RobustWeights()
+ROBUST_PRESETS = {
+    "default": DEFAULT_WEIGHTS,
+    "paper-eq28": RobustWeights(variance_sign=1.0),
+}
+
+
+def robust_constraints(mean, std, n_s, n_steps: int = N_OUTPUT_STEPS, k: float = K_SIGMA):
+    """SPEC §7 with margins on the conservative side (deviation §9.2, §9.4):
+    g_1 = |μ_Xd| + kσ_Xd − 30, g_2 = |μ_Rd| + kσ_Rd − 5, g_3 = 200 − (μ_Zh − kσ_Zh),
+    h_1 = 240 − N_s at the nominal floor.  ``mean``/``std`` have fields x_d, r_d, z_h."""
+    return Constraints(
+        g1=jnp.abs(mean.x_d) + k * std.x_d - X_LIMIT_MM,
+        g2=jnp.abs(mean.r_d) + k * std.r_d - R_LIMIT_DEG,
+        g3=Z_MIN_MM - (mean.z_h - k * std.z_h),
+        h1=(n_steps - jnp.asarray(n_s)).astype(jnp.result_type(mean.y_d)),
+    )
+
+
+def robust_f(mean_y, std_y, w: RobustWeights = DEFAULT_WEIGHTS):
+    """f = (w_μ/s_μ) μ_Yd ± (w_v/s_v) σ²_Yd (Eq. 28, sign from ``w.variance_sign``)."""
+    return (w.w_mu / w.s_mu) * mean_y + w.variance_sign * (w.w_var / w.s_var) * std_y**2
+
+
+def robust_objective(
+    mean, std, n_s, w: RobustWeights = DEFAULT_WEIGHTS, gamma: float = GAMMA,
+    n_steps: int = N_OUTPUT_STEPS,
+):  # fmt: skip
+    """F = −f + γ P with the 3σ constraints; +inf if anything is non-finite (a
+    design that falls at the nominal floor has σ = inf, so F = inf)."""
+    c = robust_constraints(mean, std, n_s, n_steps, w.k_sigma)
+    p = jnp.maximum(c.g1, 0) + jnp.maximum(c.g2, 0) + jnp.maximum(c.g3, 0) + c.h1
+    f = -robust_f(mean.y_d, std.y_d, w) + gamma * p
+    ok = _finite(mean) & _finite(std) & jnp.isfinite(f)
+    return jnp.where(ok, f, jnp.inf)
+
+
+def robust_feasible(mean, std, n_s, n_steps: int = N_OUTPUT_STEPS, k: float = K_SIGMA):
+    """Every 3σ constraint met and the nominal rollout standing (N_s = 240)."""
+    c = robust_constraints(mean, std, n_s, n_steps, k)
+    ok = (c.g1 <= 0) & (c.g2 <= 0) & (c.g3 <= 0) & (c.h1 == 0)
+    return ok & _finite(mean) & _finite(std)

@@ -105,14 +105,15 @@ def check_out_dir(path: str) -> str:
 
 
 def outcome_dict(o) -> dict:
-    """One outcome (a mapping of y_d, x_d, r_d, z_h, n_s scalars) as plain JSON numbers."""
-    return {
-        "y_d": round(float(o["y_d"]), 4),
-        "x_d": round(float(o["x_d"]), 4),
-        "r_d": round(float(o["r_d"]), 4),
-        "z_h": round(float(o["z_h"]), 4),
-        "n_s": int(o["n_s"]),
-    }
+    """One outcome (a mapping of y_d, x_d, r_d, z_h, n_s scalars, and optionally
+    their σ as sigma_y_d, ...) as plain JSON numbers; an infinite σ becomes null."""
+    d = {k: round(float(o[k]), 4) for k in ("y_d", "x_d", "r_d", "z_h")}
+    d["n_s"] = int(o["n_s"])
+    for k in ("sigma_y_d", "sigma_x_d", "sigma_r_d", "sigma_z_h"):
+        if k in o:
+            v = float(o[k])
+            d[k] = round(v, 4) if math.isfinite(v) else None
+    return d
 
 
 def design_list(design) -> list:

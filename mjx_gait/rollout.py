@@ -17,6 +17,7 @@ rollout.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -76,14 +77,101 @@ def with_floor(mx: mjx.Model, floor_pairs, friction, restitution) -> mjx.Model:
     Friction goes to both tangential entries of the floor pairs' friction,
     restitution through ``floor.solref`` to their solref (SPEC §5).
     """
-    dtype = mx.pair_friction.dtype
     pairs = np.asarray(floor_pairs)
-    friction = jnp.asarray(friction, dtype)
+    mx = _set_friction(mx, pairs, friction)
+    return _set_restitution(mx, pairs, restitution)
+
+
+def _set_friction(mx, floor_pairs, friction):
+    f = jnp.asarray(friction, mx.pair_friction.dtype)
+    return mx.replace(pair_friction=mx.pair_friction.at[np.asarray(floor_pairs), :2].set(f))
+
+
+def _set_restitution(mx, floor_pairs, restitution):
+    dtype = mx.pair_solref.dtype
     ref = floor_lib.solref(jnp.asarray(restitution, dtype)).astype(dtype)
+    return mx.replace(pair_solref=mx.pair_solref.at[np.asarray(floor_pairs)].set(ref))
+
+
+class Parameter(NamedTuple):
+    """An uncertain model parameter: one entry of the vector ``u`` (the "env") that
+    every rollout takes and that ``jax.jacfwd`` differentiates (SPEC §5, §7).
+
+    Fields:
+      name: identifier (used in results and error messages).
+      unit: unit of the value, for tables ("1" = dimensionless).
+      nominal: the paper's / the model's nominal value.
+      apply: ``apply(mx, info, value) -> mx``: the MJX model with the value set
+        (``value`` is a traced scalar; use ``mx.replace``).
+      check: ``check(values) -> None``, raising ``ValueError`` with a one-line
+        message for values the model cannot take (numpy array of any shape).
+
+    Add your own (torso mass, a servo gain, ...) by writing an ``apply`` and
+    passing ``params=FLOOR + (mine,)`` to ``make_evaluator``; FOSM, finite
+    differences and Monte Carlo work unchanged (README "Uncertain parameters").
+    """
+
+    name: str
+    unit: str
+    nominal: float
+    apply: Callable
+    check: Callable | None = None
+
+
+def _check_positive(name):
+    def check(v):
+        v = np.asarray(v, dtype=float)
+        bad = ~np.isfinite(v) | (v <= 0)
+        if np.any(bad):
+            raise ValueError(f"{name} must be finite and > 0, got {v[bad].ravel()[0]:g}")
+
+    return check
+
+
+def _check_restitution(v):
+    floor_lib.check_floor(1.0, v)
+
+
+FRICTION = Parameter(
+    "friction", "1", 0.1, lambda mx, info, v: _set_friction(mx, info.floor_pairs, v),
+    _check_positive("friction"),
+)  # fmt: skip
+"""μ_1: sliding friction coefficient of the floor contacts (SPEC §5)."""
+
+RESTITUTION = Parameter(
+    "restitution", "1", 0.1, lambda mx, info, v: _set_restitution(mx, info.floor_pairs, v),
+    _check_restitution,
+)  # fmt: skip
+"""μ_2: coefficient of restitution of the floor, through the calibrated damping."""
+
+FLOOR = (FRICTION, RESTITUTION)
+"""The paper's uncertain parameters U = (μ_1, μ_2), the default of every evaluator."""
+
+
+def _scale_servo_gain(mx, info, s):
+    """Every servo's kp scaled by ``s`` (position actuator: gain kp, bias −kp·q)."""
+    dtype = mx.actuator_gainprm.dtype
+    s = jnp.asarray(s, dtype)
     return mx.replace(
-        pair_friction=mx.pair_friction.at[pairs, :2].set(friction),
-        pair_solref=mx.pair_solref.at[pairs].set(ref),
+        actuator_gainprm=mx.actuator_gainprm.at[:, 0].multiply(s),
+        actuator_biasprm=mx.actuator_biasprm.at[:, 1].multiply(s),
     )
+
+
+SERVO_GAIN = Parameter("servo_gain", "1", 1.0, _scale_servo_gain, _check_positive("servo_gain"))
+"""Example of a further parameter: a factor on every servo's stiffness kp (1 = nominal)."""
+
+
+def torso_mass(m: mujoco.MjModel) -> Parameter:
+    """Example of a further parameter: the mass [kg] of the pelvis body (torso, head
+    and arms; nominal from ``m``; its inertia tensor is kept)."""
+    body = m.body("pelvis").id
+
+    def apply(mx, info, v):
+        return mx.replace(body_mass=mx.body_mass.at[body].set(jnp.asarray(v, mx.body_mass.dtype)))
+
+    nominal = float(m.body_mass[body])
+    return Parameter("torso_mass", "kg", nominal, apply, _check_positive("torso mass"))
 
 
 def heading(quat):
@@ -107,6 +195,7 @@ def make_rollout(
     dtype=jnp.float32,
     trajectory: bool = False,
     n_output_steps: int = N_OUTPUT_STEPS,
+    params: tuple = FLOOR,
 ):
     """Build ``rollout(design, env) -> Outcome`` for one design and one floor.
 
@@ -117,11 +206,14 @@ def make_rollout(
       trajectory: also return the centre-of-mass trajectory (a separate compile).
       n_output_steps: 0.02 s steps to simulate (240 = the paper's 4.8 s; fewer
         for tests about logic).
+      params: the uncertain parameters that ``env`` holds, in order
+        (default ``FLOOR`` = (friction, restitution)).
 
     Returns:
       A pure, jittable function of ``design`` (4, 5) [deg] and ``env``
-      (2,) = (friction, restitution).
+      (len(params),), by default (friction, restitution).
     """
+    params = tuple(params)
     mx0 = put_model(m, dtype)
     d0 = _cast(mjx.make_data(mx0, impl="jax"), dtype)
     n_sub = info.n_substeps
@@ -132,7 +224,9 @@ def make_rollout(
     def rollout(design, env) -> Outcome:
         design = jnp.asarray(design, dtype)
         env = jnp.asarray(env, dtype)
-        mx = with_floor(mx0, info.floor_pairs, env[0], env[1])
+        mx = mx0
+        for i, p in enumerate(params):
+            mx = p.apply(mx, info, env[i])
         ctrl = joint_targets(design, info.timestep_s, duration).astype(dtype)
         ctrl = ctrl.reshape(n_output_steps, n_sub, -1)
 

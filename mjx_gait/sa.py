@@ -31,13 +31,14 @@ DEFAULTS = {
     "start": "paper-initial",
     "friction": 0.1,
     "restitution": 0.1,
+    "gamma": 1.0,  # penalty coefficient γ of Eq. 16 (SPEC §6)
     # annealing schedules (exponential in the iteration count), chosen on this model
     # (README "Annealing"): start almost uniform over the box, end local
     "t_start": 50.0,  # temperature at the first iteration [objective units: mm]
     "t_end": 0.2,  # ... at the last
     "step_start": 0.5,  # move size, fraction of each bound's width
     "step_end": 0.02,
-    "explore_fraction": 0.5,  # fraction of the run held at the starting T and step
+    "explore_fraction": 0.3,  # fraction of the run held at the starting T and step
     "move_prob": 1.0,  # probability that each free coefficient moves in a proposal
     "ladder_ratio": 10.0,  # PT: hottest / coldest temperature
 }
@@ -284,7 +285,9 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     evaluate = mg.make_evaluator()
-    objective = deterministic_objective(evaluate, (DEFAULTS["friction"], DEFAULTS["restitution"]))
+    objective = deterministic_objective(
+        evaluate, (DEFAULTS["friction"], DEFAULTS["restitution"]), DEFAULTS["gamma"]
+    )
     cfg = dict(
         DEFAULTS,
         iterations=args.iterations,

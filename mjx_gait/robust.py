@@ -1,0 +1,417 @@
+"""The package's main job: deterministic SA, then robust SA, then Monte Carlo
+validation (paper Fig. 1, SPEC §6–7).
+
+    python -m mjx_gait.robust [--quick] [--method sa|pt] [--seed 0]
+                              [--out runs/robust] [--mc-samples 256]
+
+1. Deterministic SA (500 iterations) from ``paper-initial`` on F = −Y_d + γP
+   at the nominal floor (μ_1, μ_2) = (0.1, 0.1).
+2. If it found a feasible design: robust SA (1200 iterations) from its best on
+   F = −f + γP, f = μ_Yd − σ²_Yd (Eq. 28 with the variance penalised; preset
+   ``paper-eq28`` adds it as printed), the 3σ constraints of SPEC §7 and h_1 at
+   the nominal floor.  σ from FOSM: ``jax.jacfwd`` through every rollout.
+3. Monte Carlo validation of both final designs with common samples
+   u ~ N((0.1, 0.1), diag(0.01², 0.01²)): FOSM and MC μ/σ side by side for all
+   four outputs, and the share of samples that meet every constraint.
+
+Writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
+``validation``), ``DIR/run.json`` (wall times) and the tables as CSV
+(``tab3.csv``, ``tab5.csv``, ``tab6.csv``, ``validation.csv``), each atomically.
+``--quick`` runs a short budget from the bundled ``mjx-sa0`` design (the
+deterministic optimum of the default run) so that every stage runs in minutes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+import sys
+import time
+
+import numpy as np
+
+from mjx_gait import results as res
+from mjx_gait import sa
+
+DEFAULTS = {
+    "iterations": 500,  # deterministic SA (paper §4.1)
+    "robust_iterations": 1200,  # robust SA (paper §4.2)
+    "mc_samples": 256,
+    "mc_seed": 2024,  # seed of the Monte Carlo floor samples (common to both designs)
+    "mean": [0.1, 0.1],  # U = (friction, restitution), nominal
+    "sigma": [0.01, 0.01],  # σ_u (SPEC §5)
+    "weights": "default",  # or "paper-eq28"
+    "start": "paper-initial",
+    # robust SA starts from a feasible optimum: a local search, not a new exploration
+    "robust_t_start": 10.0,  # [objective units]
+    "robust_t_end": 0.1,
+    "robust_step_start": 0.1,  # fraction of each bound's width
+    "robust_step_end": 0.01,
+    "robust_explore_fraction": 0.0,
+}
+QUICK = {"iterations": 10, "robust_iterations": 10, "mc_samples": 16, "start": "mjx-sa0"}
+
+
+# ---------------------------------------------------------------- objective
+
+
+def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.0):
+    """The robust F of designs (N, 4, 5) through FOSM (values and ``jax.jacfwd``
+    Jacobians in one evaluator call) → ``sa.Evaluation`` with μ and σ recorded."""
+    from mjx_gait import objective as obj
+    from mjx_gait import uncertainty as unc
+
+    w = obj.ROBUST_PRESETS[weights] if isinstance(weights, str) else weights
+    mean = np.asarray(mean, float)
+    sigma = np.asarray(sigma, float)
+    n = evaluate.n_output_steps
+
+    def f(designs):
+        out, jac = unc.values_and_jacobians(np.asarray(designs), mean, evaluator=evaluate)
+        fo = unc.fosm_from(out, jac, mean, sigma, n)
+        value = np.asarray(obj.robust_objective(fo.mean, fo.std, fo.n_s, w, gamma, n))
+        ok = np.asarray(obj.robust_feasible(fo.mean, fo.std, fo.n_s, n, w.k_sigma))
+        fields = {k: getattr(fo.mean, k) for k in unc.OUTPUTS}
+        fields["n_s"] = fo.n_s
+        fields.update({f"sigma_{k}": getattr(fo.std, k) for k in unc.OUTPUTS})
+        return sa.Evaluation(value, ok, fields)
+
+    return f
+
+
+def robust_config(cfg: dict) -> dict:
+    """The SA schedule of the robust stage (``robust_*`` entries of ``cfg``)."""
+    keys = ("t_start", "t_end", "step_start", "step_end", "explore_fraction")
+    return dict(cfg, **{k: cfg[f"robust_{k}"] for k in keys})
+
+
+# ---------------------------------------------------------------- validation
+
+
+def validate(designs: dict, evaluate, cfg: dict) -> dict:
+    """FOSM and Monte Carlo of each named design (common samples) → JSON-ready dict."""
+    import jax
+
+    from mjx_gait import uncertainty as unc
+
+    names = list(designs)
+    x = np.stack([np.asarray(designs[k], float) for k in names])
+    # one design at a time: the same compiled shape as the robust SA's proposals
+    parts = [unc.values_and_jacobians(x[i : i + 1], cfg["mean"], evaluator=evaluate) for i in
+             range(len(x))]  # fmt: skip
+    out = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *[p[0] for p in parts])
+    jac = np.concatenate([p[1] for p in parts])
+    fo = unc.fosm_from(out, jac, cfg["mean"], cfg["sigma"], evaluate.n_output_steps)
+    mc = unc.monte_carlo(
+        x, cfg["mc_samples"], cfg["mean"], cfg["sigma"], cfg["mc_seed"], evaluator=evaluate
+    )
+    out = {"samples": int(cfg["mc_samples"]), "seed": int(cfg["mc_seed"]), "designs": {}}
+    notes = []
+    for i, name in enumerate(names):
+        rows = {}
+        for k in unc.OUTPUTS:
+            s_f, s_m = float(getattr(fo.std, k)[i]), float(getattr(mc.std, k)[i])
+            ratio = s_m / s_f if np.isfinite(s_f) and s_f > 0 else None
+            rows[k] = {
+                "unit": unc.UNITS[k],
+                "fosm_mean": _num(getattr(fo.mean, k)[i]),
+                "fosm_std": _num(s_f),
+                "mc_mean": _num(getattr(mc.mean, k)[i]),
+                "mc_std": _num(s_m),
+                "mc_over_fosm_std": None if ratio is None else round(ratio, 4),
+            }
+            if ratio is None:
+                notes.append(f"{name}: FOSM σ of {k} is undefined (nominal rollout falls)")
+            elif ratio > 2 or ratio < 0.5:
+                notes.append(
+                    f"{name}: MC and FOSM σ of {k} differ by more than 2x "
+                    f"(MC {s_m:.3g} vs FOSM {s_f:.3g} {unc.UNITS[k]}, ratio {ratio:.2f})"
+                )
+        out["designs"][name] = {
+            "outputs": rows,
+            "fosm_n_s": int(fo.n_s[i]),
+            "feasible_fraction": round(float(mc.feasible_fraction[i]), 4),
+            "survived_fraction": round(float(mc.survived_fraction[i]), 4),
+            "mc_3sigma_x_d": round(3 * float(mc.std.x_d[i]), 4),
+            "mc_3sigma_r_d": round(3 * float(mc.std.r_d[i]), 4),
+        }
+    out["notes"] = notes
+    if "deterministic" in out["designs"] and "robust" in out["designs"]:
+        a, b = out["designs"]["deterministic"], out["designs"]["robust"]
+        out["robust_vs_deterministic"] = {
+            "feasible_fraction_not_lower": b["feasible_fraction"] >= a["feasible_fraction"],
+            "mc_3sigma_x_d_not_higher": b["mc_3sigma_x_d"] <= a["mc_3sigma_x_d"],
+            "mc_3sigma_r_d_not_higher": b["mc_3sigma_r_d"] <= a["mc_3sigma_r_d"],
+        }
+    return out
+
+
+def _num(v):
+    v = float(v)
+    return round(v, 4) if np.isfinite(v) else None
+
+
+# ---------------------------------------------------------------- tables
+
+
+def _csv(header, rows) -> str:
+    buf = io.StringIO()
+    buf.write(",".join(header) + "\n")
+    for r in rows:
+        buf.write(",".join("" if v is None else str(v) for v in r) + "\n")
+    return buf.getvalue()
+
+
+def tables(doc: dict) -> dict:
+    """The CSV tables of a results document: name → text."""
+    out = {}
+    det = doc["deterministic"]["history"]
+    out["tab3.csv"] = _csv(
+        ["iteration", "y_d_mm", "x_d_mm", "r_d_deg", "z_h_mm", "n_s"],
+        [[r["iteration"], r["y_d"], r["x_d"], r["r_d"], r["z_h"], r["n_s"]] for r in det],
+    )
+    rob = (doc.get("robust") or {}).get("history", [])
+    out["tab5.csv"] = _csv(
+        ["iteration", "mu_y_d_mm", "sigma_y_d_mm"],
+        [[r["iteration"], r["y_d"], r["sigma_y_d"]] for r in rob],
+    )
+    out["tab6.csv"] = _csv(
+        ["iteration", "mu_x_d_mm", "3sigma_x_d_mm", "mu_r_d_deg", "3sigma_r_d_deg"],
+        [
+            [r["iteration"], r["x_d"], _times3(r["sigma_x_d"]), r["r_d"], _times3(r["sigma_r_d"])]
+            for r in rob
+        ],
+    )
+    rows = []
+    for name, d in doc["validation"]["designs"].items():
+        for k, v in d["outputs"].items():
+            rows.append(
+                [name, k, v["unit"], v["fosm_mean"], v["fosm_std"], v["mc_mean"], v["mc_std"],
+                 v["mc_over_fosm_std"], d["feasible_fraction"]]
+            )  # fmt: skip
+    out["validation.csv"] = _csv(
+        ["design", "output", "unit", "fosm_mean", "fosm_std", "mc_mean", "mc_std",
+         "mc_over_fosm_std", "mc_feasible_fraction"],
+        rows,
+    )  # fmt: skip
+    return out
+
+
+def _times3(v):
+    return None if v is None else round(3 * v, 4)
+
+
+def format_robust_history(history: list) -> str:
+    lines = [
+        "Robust feasible results (Tab. 5 and Tab. 6)",
+        f"{'Run':>5} {'mu_Yd':>8} {'sig_Yd':>7} {'mu_Xd':>8} {'3sig_Xd':>8} {'mu_Rd':>7} "
+        f"{'3sig_Rd':>8}",
+    ]
+    for r in history:
+        lines.append(
+            f"{r['iteration']:5d} {r['y_d']:8.1f} {r['sigma_y_d']:7.2f} {r['x_d']:8.1f} "
+            f"{3 * r['sigma_x_d']:8.2f} {r['r_d']:7.2f} {3 * r['sigma_r_d']:8.2f}"
+        )
+    if not history:
+        lines.append("  (no robust feasible design found)")
+    return "\n".join(lines)
+
+
+def format_validation(v: dict) -> str:
+    lines = [
+        f"Monte Carlo validation ({v['samples']} common floor samples, seed {v['seed']}) vs FOSM",
+        f"{'design':14s} {'out':4s} {'unit':4s} {'FOSM mu':>9} {'FOSM sig':>9} {'MC mu':>9} "
+        f"{'MC sig':>9} {'MC/FOSM':>8}",
+    ]
+    for name, d in v["designs"].items():
+        for k, r in d["outputs"].items():
+            ratio = r["mc_over_fosm_std"]
+            lines.append(
+                f"{name:14s} {k:4s} {r['unit']:4s} {_f(r['fosm_mean'])} {_f(r['fosm_std'])} "
+                f"{_f(r['mc_mean'])} {_f(r['mc_std'])} "
+                f"{'-' if ratio is None else f'{ratio:.2f}':>8}"
+            )
+        lines.append(
+            f"{name:14s} MC feasible fraction {d['feasible_fraction']:.3f} "
+            f"(standing {d['survived_fraction']:.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
+            f"3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
+        )
+    for n in v["notes"]:
+        lines.append(f"NOTE: {n}")
+    cmp = v.get("robust_vs_deterministic")
+    if cmp:
+        lines.append(
+            "robust vs deterministic optimum: "
+            + ", ".join(f"{k.replace('_', ' ')}: {'yes' if ok else 'NO'}" for k, ok in cmp.items())
+        )
+    return "\n".join(lines)
+
+
+def _f(v):
+    return f"{'-':>9}" if v is None else f"{v:9.3f}"
+
+
+# ---------------------------------------------------------------- CLI
+
+
+def positive_float_pair(text: str) -> list:
+    try:
+        vals = [float(t) for t in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two numbers 'a,b', got {text!r}") from None
+    if len(vals) != 2:
+        raise argparse.ArgumentTypeError(f"expected two numbers 'a,b', got {text!r}")
+    return vals
+
+
+def parse_args(argv):
+    p = sa.ArgParser(prog="python -m mjx_gait.robust", description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="short budget from mjx-sa0 (minutes)")
+    p.add_argument("--out", default="runs/robust", help="output folder (default runs/robust)")
+    p.add_argument(
+        "--mc-samples", type=sa.positive_int, default=None, help="Monte Carlo samples (256)"
+    )
+    p.add_argument("--iterations", type=sa.positive_int, default=None, help="deterministic (500)")
+    p.add_argument(
+        "--robust-iterations", type=sa.positive_int, default=None, help="robust SA (1200)"
+    )
+    p.add_argument(
+        "--weights",
+        choices=("default", "paper-eq28"),
+        default=DEFAULTS["weights"],
+        help="default: penalise σ²_Yd; paper-eq28: add it as printed",
+    )
+    p.add_argument(
+        "--sigma",
+        type=positive_float_pair,
+        default=None,
+        help="σ of friction,restitution (default 0.01,0.01)",
+    )
+    sa.add_common_args(p)
+    p.set_defaults(start=None)
+    args = p.parse_args(argv)
+    if args.method == "pt" and args.replicas < 2:
+        p.error("--replicas must be >= 2 for --method pt")
+    if args.sigma is not None and any(not np.isfinite(s) or s < 0 for s in args.sigma):
+        p.error(f"--sigma must be >= 0, got {args.sigma}")
+    return args
+
+
+def config_from_args(args) -> dict:
+    cfg = dict(sa.DEFAULTS, **DEFAULTS)
+    if args.quick:
+        cfg.update(QUICK)
+    for key in ("iterations", "robust_iterations", "mc_samples", "start", "sigma"):
+        v = getattr(args, key)
+        if v is not None:
+            cfg[key] = v
+    cfg.update(
+        seed=args.seed, method=args.method, replicas=args.replicas, weights=args.weights,
+        quick=bool(args.quick),
+    )  # fmt: skip
+    return cfg
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    cfg = config_from_args(args)
+    prog = "python -m mjx_gait.robust"
+    try:
+        start = res.read_design(cfg["start"])
+        res.check_out_dir(args.out)
+    except ValueError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    from mjx_gait import runtime
+
+    runtime.configure()
+    import mjx_gait as mg
+
+    t0 = time.perf_counter()
+    walls = {}
+    evaluate = mg.make_evaluator()
+    progress = not args.no_progress
+    det_obj = sa.deterministic_objective(evaluate, cfg["mean"], cfg["gamma"])
+    det = sa.run(
+        det_obj, start, method=cfg["method"], iterations=cfg["iterations"], seed=cfg["seed"],
+        config=cfg, progress=progress, label="deterministic " + cfg["method"].upper(),
+    )  # fmt: skip
+    walls["deterministic_s"] = round(time.perf_counter() - t0, 2)
+    print(sa.format_history(det["history"]))
+    doc = {
+        "schema_version": res.SCHEMA_VERSION,
+        "kind": "robust",
+        "config": cfg,
+        "seed": cfg["seed"],
+        "versions": res.versions(),
+        "start": {"design": res.design_list(start)},
+        "deterministic": det,
+        "robust": None,
+    }
+    designs = {"deterministic": det["best"]["design"]}
+    if det["best"]["feasible"]:
+        t1 = time.perf_counter()
+        rob_obj = robust_objective(
+            evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"]
+        )
+        rob = sa.run(
+            rob_obj, np.asarray(det["best"]["design"]), method=cfg["method"],
+            iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
+            config=robust_config(cfg), progress=progress,
+            label="robust " + cfg["method"].upper(),
+        )  # fmt: skip
+        walls["robust_s"] = round(time.perf_counter() - t1, 2)
+        doc["robust"] = rob
+        print(format_robust_history(rob["history"]))
+        if rob["best"]["feasible"]:
+            designs["robust"] = rob["best"]["design"]
+    else:
+        print("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
+    t2 = time.perf_counter()
+    doc["validation"] = validate(designs, evaluate, cfg)
+    walls["validation_s"] = round(time.perf_counter() - t2, 2)
+    walls["wall_s"] = round(time.perf_counter() - t0, 2)
+    for name, text in tables(doc).items():
+        res.write_text_atomic(os.path.join(args.out, name), text)
+    res.write_json_atomic(os.path.join(args.out, "results.json"), doc)
+    res.write_json_atomic(
+        os.path.join(args.out, "run.json"),
+        dict(walls, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), devices=evaluate.n_devices),
+    )
+    print(format_validation(doc["validation"]))
+    print(summary(doc, walls))
+    print(f"wrote {os.path.join(args.out, 'results.json')} and the CSV tables")
+    return 0
+
+
+def summary(doc: dict, walls: dict) -> str:
+    d = doc["deterministic"]["best"]
+    o = d["outcome"]
+    lines = [
+        "Summary",
+        f"  deterministic optimum: Y_d {o['y_d']:.1f} mm, X_d {o['x_d']:.1f} mm, "
+        f"R_d {o['r_d']:.2f} deg, Z_h {o['z_h']:.1f} mm, N_s {o['n_s']}, "
+        f"{'feasible' if d['feasible'] else 'NOT feasible'} "
+        f"(first feasible at iteration {doc['deterministic']['first_feasible_iteration']})",
+    ]
+    rob = doc.get("robust")
+    if rob:
+        b = rob["best"]
+        r = b["outcome"]
+        lines.append(
+            f"  robust optimum: mu_Yd {r['y_d']:.1f} mm (sigma {_s(r['sigma_y_d'])}), "
+            f"mu_Xd {r['x_d']:.1f} mm (3 sigma {_s(r['sigma_x_d'], 3)}), "
+            f"mu_Rd {r['r_d']:.2f} deg (3 sigma {_s(r['sigma_r_d'], 3)}), "
+            f"{'feasible' if b['feasible'] else 'NOT feasible'}"
+        )
+    lines.append("  wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in walls.items()))
+    return "\n".join(lines)
+
+
+def _s(v, k=1):
+    return "inf" if v is None else f"{k * v:.2f}"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

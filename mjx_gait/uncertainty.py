@@ -1,0 +1,337 @@
+"""Spread of the outputs under uncertain floor (or other) parameters (SPEC §7).
+
+Three estimators, all through the same batched, sharded evaluator:
+
+* ``fosm`` — first-order second-moment (paper Eqs. 35–36):
+  μ_Out = Out(x, U),  σ_Out = √(Σ_j (∂Out/∂u_j)² σ_j²), with ∂Out/∂u from
+  ``jax.jacfwd`` through the whole rollout (forward mode goes through MJX's
+  solver loop; reverse mode does not).  Values and Jacobians come out of one
+  call: a batch of designs → (values, Jacobians).
+* ``finite_difference`` — central differences (Out(u + h e_j) − Out(u − h e_j)) / 2h,
+  the check on ``jax.jacfwd``; use a float64 evaluator.
+* ``monte_carlo`` — N samples u ~ N(U, diag σ²) run through the evaluator, the
+  same samples for every design (common random numbers) → mean, std and the
+  fraction of samples that meet every constraint (|X_d| ≤ 30 mm, |R_d| ≤ 5°,
+  Z_h ≥ 200 mm, N_s = 240).
+
+The uncertain parameters are the evaluator's ``params`` (default friction and
+restitution); add one with ``make_evaluator(params=FLOOR + (p,))`` and every
+function here works unchanged (README "Uncertain parameters").
+
+Outputs: Y_d, X_d, Z_h in mm, R_d in deg; Jacobians in output unit per
+parameter unit.  A design whose nominal rollout falls (N_s < 240) has no
+meaningful derivative: its FOSM σ is +inf.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_gait import objective as obj
+from mjx_gait.evaluator import Evaluator, check_designs, make_evaluator
+
+OUTPUTS = ("y_d", "x_d", "r_d", "z_h")  #: the outputs whose spread is estimated
+UNITS = {"y_d": "mm", "x_d": "mm", "r_d": "deg", "z_h": "mm"}
+DEFAULT_SIGMA_FRACTION = 0.1  #: σ_u default = 10 % of the nominal (0.01 for the floor)
+
+
+class Outputs(NamedTuple):
+    """One array per output, leading axis = the design batch."""
+
+    y_d: np.ndarray
+    x_d: np.ndarray
+    r_d: np.ndarray
+    z_h: np.ndarray
+
+
+class FOSM(NamedTuple):
+    """``fosm`` result for B designs and n uncertain parameters."""
+
+    mean: Outputs  # (B,) each: outputs at the mean parameters (Eq. 35)
+    std: Outputs  # (B,) each: σ by Eq. 36; +inf where the nominal rollout falls
+    jacobian: Outputs  # (B, n) each: ∂Out/∂u_j
+    n_s: np.ndarray  # (B,) nominal N_s
+    u: np.ndarray  # (n,) the mean parameters
+    sigma: np.ndarray  # (n,) σ_u
+
+
+class MonteCarlo(NamedTuple):
+    """``monte_carlo`` result for B designs and N samples."""
+
+    mean: Outputs  # (B,) each: sample mean over all N samples
+    std: Outputs  # (B,) each: sample standard deviation (ddof = 1)
+    feasible_fraction: np.ndarray  # (B,) share of samples meeting every constraint
+    survived_fraction: np.ndarray  # (B,) share of samples with N_s = 240
+    samples: np.ndarray  # (N, n) the parameter samples (common to every design)
+    values: Outputs  # (B, N) each: the raw outputs
+    n_s: np.ndarray  # (B, N)
+
+
+@functools.lru_cache(maxsize=4)
+def default_evaluator(dtype: str = "float32") -> Evaluator:
+    """The bundled robot's evaluator (cached per dtype): float32 for FOSM and Monte
+    Carlo, float64 for finite differences."""
+    return make_evaluator(dtype=jnp.dtype(dtype))
+
+
+def _vector(v, n: int, what: str, positive: bool = False) -> np.ndarray:
+    try:
+        a = np.asarray(v, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be {n} numbers, got {v!r}") from None
+    if a.size == 1 and n > 1:
+        a = np.repeat(a, n)
+    if a.shape != (n,):
+        raise ValueError(f"{what} must have {n} entries (one per parameter), got {a.size}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be finite, got {a.tolist()}")
+    if positive and np.any(a < 0):
+        raise ValueError(f"{what} must be >= 0, got {a.tolist()}")
+    return a
+
+
+def _mean_sigma(ev: Evaluator, mean, sigma):
+    n = ev.n_params
+    u = ev.nominal if mean is None else _vector(mean, n, "mean")
+    for i, p in enumerate(ev.params):
+        if p.check is not None:
+            p.check(u[i])
+    s = DEFAULT_SIGMA_FRACTION * np.abs(u) if sigma is None else _vector(sigma, n, "sigma", True)
+    return u, s
+
+
+def _stack_outputs(out):
+    return jnp.stack([getattr(out, k) for k in OUTPUTS])
+
+
+def _with_jacobian(rollout):
+    """``f(design, u) -> (Outcome, (4, n) ∂Out/∂u)`` by ``jax.jacfwd`` (one primal pass)."""
+
+    def f(design, u):
+        def g(uu):
+            out = rollout(design, uu)
+            return _stack_outputs(out), out
+
+        jac, out = jax.jacfwd(g, has_aux=True)(u)
+        return out, jac
+
+    return f
+
+
+def _with_directional_derivative(rollout):
+    """``f(design, [u, e]) -> (Outcome, (4,) ∂Out/∂t at u + t e)``: ``jax.jacfwd`` along
+    one direction ``e`` (one row of the batch per parameter)."""
+
+    def f(design, ue):
+        n = ue.shape[0] // 2
+        u, e = ue[:n], ue[n:]
+
+        def g(t):
+            out = rollout(design, u + t * e)
+            return _stack_outputs(out), out
+
+        col, out = jax.jacfwd(g, has_aux=True)(jnp.zeros((), u.dtype))
+        return out, col
+
+    return f
+
+
+def values_and_jacobians(designs, u, *, evaluator: Evaluator | None = None, layout: str = "auto"):
+    """Outcomes and ∂(Y_d, X_d, R_d, Z_h)/∂u of B designs at parameters ``u``.
+
+    Args:
+      designs: (B, 4, 5) [deg].
+      u: (n,) one parameter vector for all designs, or (B, n) one per design.
+      evaluator: default ``default_evaluator()`` (float32).
+      layout: ``"joint"``: one batch row per design, ``jax.jacfwd`` over all n
+        parameters at once (the primal is computed once per design);
+        ``"split"``: one row per (design, parameter), each ``jax.jacfwd`` along one
+        direction — more arithmetic, but B·n rows keep every device busy when
+        B is smaller than the device count (one SA proposal on 2 CPU cores);
+        ``"auto"`` (default): split when B < the number of devices.
+
+    Returns:
+      ``(Outcome with (B,) leaves, (B, 4, n) Jacobian)`` as numpy arrays; the
+      Jacobian's rows follow ``OUTPUTS``.
+    """
+    ev = evaluator or default_evaluator()
+    d, e, shape = ev.flatten(designs, u)
+    if len(shape) != 1:
+        raise ValueError(f"u must be ({ev.n_params},) or (B, {ev.n_params}), got a batch of floors")
+    if layout not in ("auto", "joint", "split"):
+        raise ValueError(f"layout must be 'auto', 'joint' or 'split', got {layout!r}")
+    b, n = shape[0], ev.n_params
+    if layout == "joint" or (layout == "auto" and b >= ev.n_devices):
+        fn = ev.cached_map("jacfwd", _with_jacobian(ev.rollout))
+        out, jac = ev.run_flat(fn, d, e)
+        return jax.tree_util.tree_map(np.asarray, out), np.asarray(jac)
+    fn = ev.cached_map("jacfwd-split", _with_directional_derivative(ev.rollout))
+    basis = jnp.tile(jnp.eye(n, dtype=e.dtype), (b, 1))  # (B n, n)
+    ue = jnp.concatenate([jnp.repeat(e, n, axis=0), basis], axis=1)
+    out, cols = ev.run_flat(fn, jnp.repeat(d, n, axis=0), ue)
+    out = jax.tree_util.tree_map(lambda x: np.asarray(x)[::n], out)
+    jac = np.asarray(cols).reshape(b, n, len(OUTPUTS)).transpose(0, 2, 1)
+    return out, jac
+
+
+def fosm(
+    designs, mean=None, sigma=None, *, evaluator: Evaluator | None = None, layout: str = "auto"
+) -> FOSM:
+    """First-order second-moment spread of every output (Eqs. 35–36).
+
+    Args:
+      designs: (B, 4, 5) [deg] (one design: ``design[None]``).
+      mean: mean parameters U, default the evaluator's nominal (0.1, 0.1).
+      sigma: their standard deviations, default 10 % of the mean (0.01, 0.01).
+      evaluator: default the bundled robot in float32.
+      layout: how the derivatives are batched (``values_and_jacobians``).
+
+    Returns:
+      ``FOSM``: means, σ (inf where the nominal rollout falls) and Jacobians.
+    """
+    ev = evaluator or default_evaluator()
+    u, s = _mean_sigma(ev, mean, sigma)
+    out, jac = values_and_jacobians(designs, u, evaluator=ev, layout=layout)
+    return fosm_from(out, jac, u, s, ev.n_output_steps)
+
+
+def fosm_from(out, jac, u, sigma, n_steps: int) -> FOSM:
+    """Eq. 36 from outcomes (B,) and Jacobians (B, 4, n) already computed."""
+    jac = np.asarray(jac, dtype=float)
+    var = np.sum((jac * np.asarray(sigma)[None, None, :]) ** 2, axis=-1)  # (B, 4)
+    n_s = np.asarray(out.n_s)
+    fallen = n_s < n_steps
+    std = np.where(fallen[:, None] | ~np.isfinite(var), np.inf, np.sqrt(var))
+    mean = Outputs(*(np.asarray(getattr(out, k), dtype=float) for k in OUTPUTS))
+    return FOSM(
+        mean=mean,
+        std=Outputs(*std.T),
+        jacobian=Outputs(*np.moveaxis(jac, 1, 0)),
+        n_s=n_s,
+        u=np.asarray(u, dtype=float),
+        sigma=np.asarray(sigma, dtype=float),
+    )
+
+
+FD_STEP = (1e-6, 1e-5)  #: default central-difference steps for (friction, restitution)
+
+
+def finite_difference(
+    designs, mean=None, step=FD_STEP, *, evaluator: Evaluator | None = None
+) -> Outputs:
+    """Central finite-difference Jacobians, (B, n) per output.
+
+    ``step`` is one step for every parameter or one per parameter (parameter
+    units).  Use a float64 evaluator (the default here): contact dynamics are
+    too rough for float32 differences at small steps.  The default steps
+    (1e-6 for friction, 1e-5 for restitution) balance the two errors of a
+    central difference on this model: truncation (the outputs curve strongly
+    in friction — stick/slip — so 1e-5 is already 3 % off for a swaying gait)
+    and a noise floor of a few 1e-9 mm per rollout (contact onsets at discrete
+    steps), which dominates the small restitution derivatives below 1e-5.
+    """
+    ev = evaluator or default_evaluator("float64")
+    d = check_designs(designs)
+    u, _ = _mean_sigma(ev, mean, 0.0)
+    n = ev.n_params
+    h = np.asarray(step, dtype=float).reshape(-1)
+    if h.size == 1:
+        h = np.repeat(h, n)
+    elif h.size == 2 and n > 2 and np.array_equal(h, FD_STEP):
+        h = np.concatenate([h, np.full(n - 2, 1e-6)])
+    if h.shape != (n,) or not np.all(np.isfinite(h) & (h > 0)):
+        raise ValueError(f"step must be > 0, one value or one per parameter ({n}), got {step}")
+    offsets = np.concatenate([np.diag(h), -np.diag(h)])  # (2n, n)
+    out = ev(d, (u + offsets)[None])  # (B, 2n)
+    jac = []
+    for k in OUTPUTS:
+        v = np.asarray(getattr(out, k), dtype=float)
+        jac.append((v[:, :n] - v[:, n:]) / (2 * h))
+    return Outputs(*jac)
+
+
+def sample_parameters(n: int, mean, sigma, seed: int = 0, params=None) -> np.ndarray:
+    """N samples u ~ N(mean, diag σ²), (N, n), from ``seed`` (numpy PCG64).
+
+    Samples that the model cannot take (friction ≤ 0, restitution outside
+    (0, 1)) are redrawn, so the distribution is the normal truncated to the
+    valid range; with the paper's 0.1 ± 0.01 that never happens (10 σ away).
+    """
+    if int(n) != n or n < 1:
+        raise ValueError(f"samples must be a whole number >= 1, got {n}")
+    mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
+    rng = np.random.default_rng(seed)
+    u = mean + sigma * rng.standard_normal((int(n), mean.size))
+    for _ in range(100):
+        bad = np.zeros(len(u), bool)
+        for i, p in enumerate(params or ()):
+            if p.check is not None:
+                bad |= ~_valid(p, u[:, i])
+        if not bad.any():
+            return u
+        u[bad] = mean + sigma * rng.standard_normal((int(bad.sum()), mean.size))
+    raise ValueError("sigma is so wide that most samples fall outside the valid parameter range")
+
+
+def _valid(p, values) -> np.ndarray:
+    ok = np.ones(len(values), bool)
+    for i, v in enumerate(values):
+        try:
+            p.check(v)
+        except ValueError:
+            ok[i] = False
+    return ok
+
+
+def monte_carlo(
+    designs,
+    n: int = 256,
+    mean=None,
+    sigma=None,
+    seed: int = 0,
+    *,
+    evaluator: Evaluator | None = None,
+    chunk: int = 256,
+) -> MonteCarlo:
+    """Monte Carlo spread of every output: ``n`` common samples for all designs.
+
+    Args:
+      designs: (B, 4, 5) [deg].
+      n: number of samples N.
+      mean, sigma: as in ``fosm``.
+      seed: seed of the parameter samples.
+      evaluator: default the bundled robot in float32.
+      chunk: rollouts per evaluator call (bounds memory; one compile per size).
+
+    Returns:
+      ``MonteCarlo``: mean, std (ddof 1), feasible and survived fractions.
+    """
+    ev = evaluator or default_evaluator()
+    d = check_designs(designs)
+    u, s = _mean_sigma(ev, mean, sigma)
+    samples = sample_parameters(n, u, s, seed, ev.params)
+    per = min(max(1, int(chunk) // d.shape[0]), len(samples))
+    parts = []
+    for i in range(0, len(samples), per):
+        block = samples[i : i + per]
+        if len(block) < per:  # same shape every call: pad with the first sample
+            block = np.concatenate([block, np.repeat(block[:1], per - len(block), 0)])
+        parts.append(jax.tree_util.tree_map(np.asarray, ev(d, block[None])))
+    out = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=1)[:, : len(samples)], *parts)
+    ok = np.asarray(obj.feasible(out, ev.n_output_steps))
+    vals = Outputs(*(np.asarray(getattr(out, k), dtype=float) for k in OUTPUTS))
+    ddof = 1 if len(samples) > 1 else 0
+    return MonteCarlo(
+        mean=Outputs(*(v.mean(axis=1) for v in vals)),
+        std=Outputs(*(v.std(axis=1, ddof=ddof) for v in vals)),
+        feasible_fraction=ok.mean(axis=1),
+        survived_fraction=(np.asarray(out.n_s) == ev.n_output_steps).mean(axis=1),
+        samples=samples,
+        values=vals,
+        n_s=np.asarray(out.n_s),
+    )

@@ -1,0 +1,180 @@
+"""FOSM (jax.jacfwd), finite differences and Monte Carlo; the robust objective (SPEC §7)."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import STAND_SWAY, WALKER, blend
+
+import mjx_gait as mg
+from mjx_gait import objective as obj
+from mjx_gait import uncertainty as unc
+from mjx_gait.rollout import FLOOR, SERVO_GAIN, Outcome, Parameter
+
+# --------------------------------------------------------------- analytic toy
+
+# A linear stand-in for the rollout: every output is c_k + A_k · u (+ a design term),
+# so FOSM is exact and Monte Carlo must converge to it.
+A = np.array([[30.0, -4.0], [-12.0, 2.0], [1.5, 0.5], [-0.2, 0.05]])  # (4 outputs, 2 params)
+C = np.array([100.0, -5.0, 1.0, 210.0])
+TOY_PARAMS = (
+    Parameter("p0", "1", 0.1, None),
+    Parameter("p1", "1", 0.2, None),
+)
+
+
+def toy_rollout(design, u):
+    v = jnp.asarray(C) + jnp.asarray(A) @ u + jnp.sum(design) * jnp.array([1.0, 0, 0, 0])
+    return Outcome(v[0], v[1], v[2], v[3], jnp.array(240, jnp.int32))
+
+
+@pytest.fixture(scope="module")
+def toy():
+    return mg.Evaluator.from_rollout(toy_rollout, params=TOY_PARAMS, dtype=jnp.float64)
+
+
+def test_fosm_equals_closed_form_on_linear_model(toy):
+    designs = np.stack([np.zeros((4, 5)), np.ones((4, 5)) * 0.5])
+    sigma = np.array([0.01, 0.03])
+    f = unc.fosm(designs, mean=(0.1, 0.2), sigma=sigma, evaluator=toy)
+    exact = np.sqrt(((A * sigma) ** 2).sum(axis=1))  # Eq. 36
+    for k, name in enumerate(unc.OUTPUTS):
+        np.testing.assert_allclose(getattr(f.std, name), exact[k], rtol=1e-12)
+        np.testing.assert_allclose(getattr(f.jacobian, name), np.tile(A[k], (2, 1)), rtol=1e-12)
+    np.testing.assert_allclose(f.mean.y_d, C[0] + A[0] @ [0.1, 0.2] + [0.0, 10.0], rtol=1e-12)
+
+
+def test_monte_carlo_converges_to_fosm_on_linear_model(toy):
+    sigma = np.array([0.01, 0.03])
+    exact = np.sqrt(((A * sigma) ** 2).sum(axis=1))
+    errs = []
+    for n in (64, 4096):
+        mc = unc.monte_carlo(np.zeros((1, 4, 5)), n, (0.1, 0.2), sigma, seed=3, evaluator=toy)
+        errs.append(np.array([getattr(mc.std, k)[0] for k in unc.OUTPUTS]) / exact - 1)
+    # the standard error of a sample std is σ/√(2N): at N = 4096 that is 1.1 %; allow 4 SE
+    assert np.all(np.abs(errs[1]) < 4 / np.sqrt(2 * 4096))
+    assert np.abs(errs[1]).max() < np.abs(errs[0]).max()
+    assert mc.feasible_fraction[0] == 1.0  # y=... x=-5±, r=1±, z=210: every constraint met
+
+
+def test_monte_carlo_uses_common_samples_and_seed(toy):
+    d = np.stack([np.zeros((4, 5)), np.ones((4, 5))])
+    a = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=5, evaluator=toy)
+    b = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=5, evaluator=toy)
+    c = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=6, evaluator=toy)
+    np.testing.assert_array_equal(a.samples, b.samples)
+    assert not np.array_equal(a.samples, c.samples)
+    # same samples for both designs: the difference is the design term only (20 mm)
+    np.testing.assert_allclose(a.values.y_d[1] - a.values.y_d[0], 20.0, rtol=1e-12)
+
+
+def test_samples_outside_valid_range_are_redrawn():
+    u = unc.sample_parameters(2000, [0.05, 0.5], [0.05, 0.3], seed=0, params=FLOOR)
+    assert u.shape == (2000, 2)
+    assert np.all(u[:, 0] > 0) and np.all((u[:, 1] > 0) & (u[:, 1] < 1))
+
+
+@pytest.mark.parametrize(
+    "kwargs, msg",
+    [
+        ({"sigma": (-0.01, 0.01)}, "sigma must be >= 0"),
+        ({"mean": (0.0, 0.1)}, "friction must be finite and > 0"),
+        ({"mean": (0.1, 1.2)}, "restitution must be finite and in"),
+        ({"mean": (0.1, 0.1, 0.1)}, "mean must have 2 entries"),
+    ],
+)
+def test_bad_fosm_inputs_raise_value_error(ev64_short, kwargs, msg):
+    with pytest.raises(ValueError, match=msg):
+        unc.fosm(STAND_SWAY[None], evaluator=ev64_short, **kwargs)
+
+
+# --------------------------------------------------------------- the robot
+
+
+def test_fosm_values_equal_the_evaluator_and_jacobians_are_nonzero(ev64_short):
+    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
+    f = unc.fosm(designs, evaluator=ev64_short)
+    out = ev64_short(designs, [0.1, 0.1])
+    for k in unc.OUTPUTS:
+        np.testing.assert_allclose(getattr(f.mean, k), np.asarray(getattr(out, k)), atol=1e-9)
+    jy = f.jacobian.y_d
+    assert jy.shape == (2, 2) and np.all(np.isfinite(jy)) and np.all(np.abs(jy) > 1e-3)
+    assert np.all(np.isfinite(f.std.y_d)) and np.all(f.std.y_d > 0)
+
+
+def test_fosm_of_a_fallen_design_is_infinite_not_nan(ev64_short):
+    paper = mg.PRESETS["paper-sa483"]
+    short = ev64_short(paper[None], [0.1, 0.1])
+    assert int(short.n_s[0]) < 60, "paper-sa483 falls within 1.2 s in this model"
+    f = unc.fosm(paper[None], evaluator=ev64_short)
+    for k in unc.OUTPUTS:
+        assert np.isinf(getattr(f.std, k)[0])
+
+
+def test_a_further_parameter_leaves_the_floor_sensitivities_unchanged(ev64_short):
+    ev3 = mg.make_evaluator(
+        dtype=jnp.float64, n_output_steps=ev64_short.n_output_steps, params=FLOOR + (SERVO_GAIN,)
+    )
+    d = blend(WALKER, 0.5)[None]
+    f2 = unc.fosm(d, evaluator=ev64_short)
+    f3 = unc.fosm(d, mean=(0.1, 0.1, 1.0), sigma=(0.01, 0.01, 0.05), evaluator=ev3)
+    for k in unc.OUTPUTS:
+        j2, j3 = getattr(f2.jacobian, k), getattr(f3.jacobian, k)
+        assert j3.shape == (1, 3)
+        np.testing.assert_allclose(j3[:, :2], j2, rtol=1e-9, atol=1e-9)
+    assert abs(f3.jacobian.z_h[0, 2]) > 1e-3  # stiffer servos change the stance height
+
+
+# --------------------------------------------------------------- robust objective
+
+
+class _O:
+    def __init__(self, y, x, r, z):
+        self.y_d, self.x_d, self.r_d, self.z_h = (np.asarray(v, float) for v in (y, x, r, z))
+
+
+def test_robust_objective_equals_hand_computed_value():
+    mean, std = _O(80.0, -20.0, 4.0, 205.0), _O(3.0, 4.0, 0.5, 2.0)
+    # g1 = 20 + 12 − 30 = 2; g2 = 4 + 1.5 − 5 = 0.5; g3 = 200 − (205 − 6) = 1; h1 = 0
+    # f = 80 − 9 = 71 (variance penalised); F = −71 + (2 + 0.5 + 1) = −67.5
+    f = obj.robust_objective(mean, std, 240)
+    assert float(f) == pytest.approx(-67.5)
+    assert not bool(obj.robust_feasible(mean, std, 240))
+    # γ = 2 and a fall at step 200: F = −71 + 2 (3.5 + 40) = 16
+    assert float(obj.robust_objective(mean, std, 200, gamma=2.0)) == pytest.approx(16.0)
+    ok = _O(80.0, -10.0, 1.0, 210.0)
+    assert bool(obj.robust_feasible(ok, std, 240))
+    assert float(obj.robust_objective(ok, std, 240)) == pytest.approx(-71.0)
+
+
+def test_paper_eq28_preset_flips_only_the_variance_sign():
+    p, d = obj.ROBUST_PRESETS["paper-eq28"], obj.ROBUST_PRESETS["default"]
+    assert p._replace(variance_sign=d.variance_sign) == d and p.variance_sign == -d.variance_sign
+    mean, std = _O(80.0, -10.0, 1.0, 210.0), _O(3.0, 1.0, 0.2, 1.0)
+    assert float(obj.robust_objective(mean, std, 240, p)) == pytest.approx(-89.0)  # −(80 + 9)
+    assert float(obj.robust_objective(mean, std, 240, d)) == pytest.approx(-71.0)  # −(80 − 9)
+
+
+def test_robust_objective_of_infinite_sigma_is_infinite():
+    mean, std = _O(80.0, -10.0, 1.0, 210.0), _O(np.inf, np.inf, np.inf, np.inf)
+    assert np.isposinf(float(obj.robust_objective(mean, std, 100)))
+    assert not bool(obj.robust_feasible(mean, std, 100))
+
+
+# --------------------------------------------------------------- jacfwd vs FD, full 4.8 s
+
+FD_REL, FD_ABS = 1e-3, 1e-3  # the issue's criterion: relative 1e-3, or absolute 1e-3 [mm|deg]
+
+
+@pytest.mark.slow
+def test_jacfwd_equals_central_differences_over_full_rollout(ev64):
+    """float64, default model, 240 steps, two gaits that stay up; steps (1e-6, 1e-5)."""
+    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
+    f = unc.fosm(designs, evaluator=ev64)
+    assert np.all(f.n_s == 240)
+    fd = unc.finite_difference(designs, evaluator=ev64)
+    for k in unc.OUTPUTS:
+        jac, ref = getattr(f.jacobian, k), getattr(fd, k)
+        err = np.abs(jac - ref)
+        ok = (err <= FD_REL * np.abs(ref)) | (err <= FD_ABS)
+        assert ok.all(), f"{k}: jacfwd {jac.tolist()} vs FD {ref.tolist()}"
+    assert np.abs(f.jacobian.y_d).min() > 0.05  # the check compares real, non-zero slopes
