@@ -6,6 +6,7 @@ Public API (see README.md)::
     evaluate = mg.make_evaluator()                 # bundled robot, 4.8 s, 240 steps
     out = evaluate(mg.PRESETS["paper-sa483"][None], [[0.1, 0.1]])
     ref = mg.simulate_reference(mg.PRESETS["paper-sa483"], friction=0.1, restitution=0.1)
+    spread = mg.fosm(mg.PRESETS["mjx-sa0"][None], mean=(0.1, 0.1), sigma=(0.01, 0.01))
 
 Importing the package sets no flags and does not start a JAX backend; entry
 points call ``mjx_gait.runtime.configure()`` for host devices and the
@@ -25,16 +26,19 @@ from mjx_gait.gait import (
 )
 from mjx_gait.model import load_model
 from mjx_gait.reference import simulate_reference
-from mjx_gait.rollout import Outcome
+from mjx_gait.rollout import FLOOR, Outcome, Parameter
+from mjx_gait.uncertainty import finite_difference, fosm, monte_carlo
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Evaluator",
+    "FLOOR",
     "FREE",
     "LOWER",
     "Outcome",
     "PRESETS",
+    "Parameter",
     "SERVOS",
     "UPPER",
     "gait_function",
@@ -42,5 +46,8 @@ __all__ = [
     "key_poses",
     "load_model",
     "make_evaluator",
+    "finite_difference",
+    "fosm",
+    "monte_carlo",
     "simulate_reference",
 ]

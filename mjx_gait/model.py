@@ -118,8 +118,8 @@ def load_model(
     try:
         m = mujoco.MjModel.from_xml_path(path)
     except Exception as exc:  # mujoco raises ValueError with a multi-line message
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise ValueError(f"{path}: cannot load MJCF: {first}") from None
+        text = " ".join(str(exc).split()) or type(exc).__name__  # one line
+        raise ValueError(f"{path}: cannot load MJCF: {text[:300]}") from None
     _check_robot(m, path)
     if timestep_s is not None:
         m.opt.timestep = timestep_s

@@ -58,6 +58,8 @@ def read_design(spec: str, bounds: bool = True) -> np.ndarray:
             data = json.load(f)
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{spec}: cannot read a design ({type(exc).__name__}: {exc})") from None
+    if isinstance(data, dict) and "schema_version" in data:
+        check_results(data, spec)
     if isinstance(data, dict):
         for path in (("robust", "best", "design"), ("best", "design"), ("design",)):
             node = data
@@ -71,19 +73,77 @@ def read_design(spec: str, bounds: bool = True) -> np.ndarray:
     return check_design(data, where=spec, bounds=bounds)
 
 
+_REQUIRED = {
+    "sa": ("config", "seed", "versions", "history", "best"),
+    "robust": ("config", "seed", "versions", "deterministic", "robust", "validation"),
+}
+
+
+def check_results(doc, where: str = "results") -> dict:
+    """Validate a results document: schema version, kind and required sections."""
+    if not isinstance(doc, dict):
+        raise ValueError(f"{where}: not a results document (a JSON object)")
+    v = doc.get("schema_version")
+    if v != SCHEMA_VERSION:
+        raise ValueError(
+            f"{where}: results schema version {v!r}, this mjx_gait reads {SCHEMA_VERSION}"
+        )
+    kind = doc.get("kind")
+    if kind not in _REQUIRED:
+        raise ValueError(f"{where}: unknown results kind {kind!r} (sa or robust)")
+    missing = [k for k in _REQUIRED[kind] if k not in doc]
+    if missing:
+        raise ValueError(f"{where}: incomplete {kind} results, missing {', '.join(missing)}")
+    best = doc["best"] if kind == "sa" else doc["deterministic"].get("best")
+    if not isinstance(best, dict) or "design" not in best:
+        raise ValueError(f"{where}: no best design")
+    return doc
+
+
+def load_results(path: str) -> dict:
+    """Read and validate a ``results.json`` of ``python -m mjx_gait.sa`` / ``.robust``."""
+    try:
+        with open(path) as f:
+            doc = json.load(f)
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot read results ({type(exc).__name__}: {exc})") from None
+    return check_results(doc, path)
+
+
+def finite_json(obj):
+    """``obj`` with every non-finite float replaced by None (JSON null): results never
+    hold NaN or inf (an infinite σ of a fallen design is written as null)."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_json(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return finite_json(obj.item())
+    return obj
+
+
 def write_json_atomic(path: str, obj) -> None:
     """Write JSON so that ``path`` is either the old file or the complete new one:
-    temporary file in the same folder, fsync, rename.  NaN is refused."""
-    text = json.dumps(obj, indent=1, allow_nan=False) + "\n"
+    temporary file in the same folder, fsync, rename.  Non-finite floats become null."""
+    text = json.dumps(finite_json(obj), indent=1, allow_nan=False) + "\n"
     write_text_atomic(path, text)
 
 
 def write_text_atomic(path: str, text: str) -> None:
+    write_atomic(path, lambda f: f.write(text))
+
+
+def write_atomic(path: str, write, binary: bool = False) -> None:
+    """Call ``write(f)`` on a temporary file in ``path``'s folder, fsync it and rename
+    it over ``path``: readers (and a crash) see the old file or the whole new one.
+    On any error the temporary file is removed and the old file kept."""
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
     try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb" if binary else "w") as f:
+            write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

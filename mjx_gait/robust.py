@@ -1,8 +1,12 @@
 """The package's main job: deterministic SA, then robust SA, then Monte Carlo
 validation (paper Fig. 1, SPEC §6–7).
 
-    python -m mjx_gait.robust [--quick] [--method sa|pt] [--seed 0]
+    python -m mjx_gait.robust [--quick] [--method sa|pt] [--replicas 8] [--seed 0]
                               [--out runs/robust] [--mc-samples 256]
+                              [--iterations 500] [--robust-iterations 1200]
+                              [--weights default|paper-eq28] [--sigma 0.01,0.01]
+                              [--friction 0.1] [--restitution 0.1] [--xml FILE]
+                              [--checkpoint-every 25] [--resume DIR]
 
 1. Deterministic SA (500 iterations) from ``paper-initial`` on F = −Y_d + γP
    at the nominal floor (μ_1, μ_2) = (0.1, 0.1).
@@ -19,6 +23,7 @@ Writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
 (``tab3.csv``, ``tab5.csv``, ``tab6.csv``, ``validation.csv``), each atomically.
 ``--quick`` runs a short budget from the bundled ``mjx-sa0`` design (the
 deterministic optimum of the default run) so that every stage runs in minutes.
+Both SA stages checkpoint to ``DIR/checkpoint.npz``; ``--resume DIR`` continues.
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ DEFAULTS = {
     "robust_iterations": 1200,  # robust SA (paper §4.2)
     "mc_samples": 256,
     "mc_seed": 2024,  # seed of the Monte Carlo floor samples (common to both designs)
-    "mean": [0.1, 0.1],  # U = (friction, restitution), nominal
+    "mean": [0.1, 0.1],  # U = (friction, restitution), nominal (--friction, --restitution)
     "sigma": [0.01, 0.01],  # σ_u (SPEC §5)
     "weights": "default",  # or "paper-eq28"
     "start": "paper-initial",
@@ -268,7 +273,7 @@ def positive_float_pair(text: str) -> list:
 def parse_args(argv):
     p = sa.ArgParser(prog="python -m mjx_gait.robust", description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="short budget from mjx-sa0 (minutes)")
-    p.add_argument("--out", default="runs/robust", help="output folder (default runs/robust)")
+    p.add_argument("--out", default=None, help="output folder (default runs/robust)")
     p.add_argument(
         "--mc-samples", type=sa.positive_int, default=None, help="Monte Carlo samples (256)"
     )
@@ -308,18 +313,20 @@ def config_from_args(args) -> dict:
             cfg[key] = v
     cfg.update(
         seed=args.seed, method=args.method, replicas=args.replicas, weights=args.weights,
-        quick=bool(args.quick),
+        quick=bool(args.quick), friction=args.friction, restitution=args.restitution,
+        xml=args.xml, mean=[args.friction, args.restitution],
     )  # fmt: skip
     return cfg
 
 
 def main(argv=None) -> int:
+    from mjx_gait import checkpoint as ckpt
+
     args = parse_args(argv)
     cfg = config_from_args(args)
     prog = "python -m mjx_gait.robust"
     try:
-        start = res.read_design(cfg["start"])
-        res.check_out_dir(args.out)
+        setup = sa.prepare(args, cfg, "runs/robust")
     except ValueError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
@@ -330,58 +337,82 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     walls = {}
-    evaluate = mg.make_evaluator()
+    evaluate = mg.make_evaluator(setup.model)
     progress = not args.no_progress
-    det_obj = sa.deterministic_objective(evaluate, cfg["mean"], cfg["gamma"])
-    det = sa.run(
-        det_obj, start, method=cfg["method"], iterations=cfg["iterations"], seed=cfg["seed"],
-        config=cfg, progress=progress, label="deterministic " + cfg["method"].upper(),
-    )  # fmt: skip
-    walls["deterministic_s"] = round(time.perf_counter() - t0, 2)
-    print(sa.format_history(det["history"]))
+    ckpt_path = os.path.join(setup.out, ckpt.FILENAME)
+    meta0, snap0, det = None, None, None
+    if setup.resume:
+        meta0, arrays = setup.resume
+        snap0 = sa.snapshot_from(meta0, arrays)
+        det = meta0.get("deterministic")
+
+    def saver(stage, det_doc=None):
+        meta = {"config": cfg, "kind": "robust", "stage": stage, "deterministic": det_doc}
+        return lambda snap: sa.save_snapshot(ckpt_path, snap, meta)
+
+    common = dict(method=cfg["method"], progress=progress, checkpoint_every=args.checkpoint_every)
+    try:
+        if det is None:
+            det = sa.run(
+                sa.deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), setup.start,
+                iterations=cfg["iterations"], seed=cfg["seed"], config=cfg,
+                label="deterministic " + cfg["method"].upper(),
+                checkpoint=saver("deterministic"), resume=snap0, **common,
+            )  # fmt: skip
+            snap0 = None
+        walls["deterministic_s"] = round(time.perf_counter() - t0, 2)
+        print(sa.format_history(det["history"]))
+        rob = None
+        if det["best"]["feasible"]:
+            t1 = time.perf_counter()
+            rob_obj = robust_objective(
+                evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"]
+            )
+            rob = sa.run(
+                rob_obj, np.asarray(det["best"]["design"]),
+                iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
+                config=robust_config(cfg), label="robust " + cfg["method"].upper(),
+                checkpoint=saver("robust", det), resume=snap0, **common,
+            )  # fmt: skip
+            walls["robust_s"] = round(time.perf_counter() - t1, 2)
+            print(format_robust_history(rob["history"]))
+        else:
+            print("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
+    except KeyboardInterrupt:
+        print(sa.interrupted_message(prog, setup.out), file=sys.stderr)
+        return 130
     doc = {
         "schema_version": res.SCHEMA_VERSION,
         "kind": "robust",
         "config": cfg,
         "seed": cfg["seed"],
         "versions": res.versions(),
-        "start": {"design": res.design_list(start)},
+        "start": {"design": res.design_list(setup.start)},
         "deterministic": det,
-        "robust": None,
+        "robust": rob,
     }
     designs = {"deterministic": det["best"]["design"]}
-    if det["best"]["feasible"]:
-        t1 = time.perf_counter()
-        rob_obj = robust_objective(
-            evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"]
-        )
-        rob = sa.run(
-            rob_obj, np.asarray(det["best"]["design"]), method=cfg["method"],
-            iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
-            config=robust_config(cfg), progress=progress,
-            label="robust " + cfg["method"].upper(),
-        )  # fmt: skip
-        walls["robust_s"] = round(time.perf_counter() - t1, 2)
-        doc["robust"] = rob
-        print(format_robust_history(rob["history"]))
-        if rob["best"]["feasible"]:
-            designs["robust"] = rob["best"]["design"]
-    else:
-        print("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
+    if rob is not None and rob["best"]["feasible"]:
+        designs["robust"] = rob["best"]["design"]
     t2 = time.perf_counter()
     doc["validation"] = validate(designs, evaluate, cfg)
     walls["validation_s"] = round(time.perf_counter() - t2, 2)
     walls["wall_s"] = round(time.perf_counter() - t0, 2)
     for name, text in tables(doc).items():
-        res.write_text_atomic(os.path.join(args.out, name), text)
-    res.write_json_atomic(os.path.join(args.out, "results.json"), doc)
+        res.write_text_atomic(os.path.join(setup.out, name), text)
+    res.write_json_atomic(os.path.join(setup.out, "results.json"), doc)
     res.write_json_atomic(
-        os.path.join(args.out, "run.json"),
-        dict(walls, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), devices=evaluate.n_devices),
-    )
+        os.path.join(setup.out, "run.json"),
+        dict(
+            walls, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), devices=evaluate.n_devices,
+            resumed_stage=meta0["stage"] if meta0 else None,
+        ),
+    )  # fmt: skip
+    if os.path.exists(ckpt_path):
+        os.unlink(ckpt_path)
     print(format_validation(doc["validation"]))
     print(summary(doc, walls))
-    print(f"wrote {os.path.join(args.out, 'results.json')} and the CSV tables")
+    print(f"wrote {os.path.join(setup.out, 'results.json')} and the CSV tables")
     return 0
 
 

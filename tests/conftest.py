@@ -72,3 +72,24 @@ def ev64():
 def ev64_short():
     """Float64 evaluator over 1.2 s (60 steps) for tests about logic."""
     return mg.make_evaluator(dtype=jnp.float64, n_output_steps=60)
+
+
+# ``python -m mjx_gait.robust`` with a tiny budget: shared by the CLI and reliability tests
+ROBUST_TINY = ["--quick", "--iterations", "2", "--robust-iterations", "4", "--mc-samples", "4",
+               "--checkpoint-every", "1"]  # fmt: skip
+
+
+def run_module(module, *args, **kw):
+    import subprocess
+    import sys
+
+    return subprocess.run(
+        [sys.executable, "-m", module, "--no-progress", *args],
+        capture_output=True, text=True, timeout=900, **kw,
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="session")
+def robust_tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("robust")
+    return out, run_module("mjx_gait.robust", *ROBUST_TINY, "--out", str(out))

@@ -1,0 +1,88 @@
+"""``python -m mjx_gait.robust`` as a user runs it: a tiny budget, its files, bad input."""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from conftest import run_module
+
+from mjx_gait import results as res
+
+
+def run_cli(*args):
+    return run_module("mjx_gait.robust", *args)
+
+
+@pytest.fixture(scope="module")
+def tiny_run(robust_tiny_run):
+    return robust_tiny_run
+
+
+def test_pipeline_writes_all_sections_and_tables(tiny_run):
+    out, proc = tiny_run
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((out / "results.json").read_text())
+    assert doc["schema_version"] == res.SCHEMA_VERSION and doc["kind"] == "robust"
+    assert doc["config"]["quick"] is True and doc["config"]["mc_samples"] == 4
+    det = doc["deterministic"]["best"]
+    assert np.asarray(det["design"]).shape == (4, 5)
+    assert det["feasible"] is True  # --quick starts from mjx-sa0, which walks
+    rob = doc["robust"]["best"]
+    assert np.asarray(rob["design"]).shape == (4, 5)
+    assert {"y_d", "sigma_y_d", "sigma_x_d", "sigma_r_d", "sigma_z_h", "n_s"} <= set(rob["outcome"])
+    v = doc["validation"]
+    assert v["samples"] == 4
+    row = v["designs"]["deterministic"]["outputs"]["y_d"]
+    assert {"fosm_mean", "fosm_std", "mc_mean", "mc_std", "mc_over_fosm_std"} <= set(row)
+    assert 0.0 <= v["designs"]["deterministic"]["feasible_fraction"] <= 1.0
+    for name in ("tab3.csv", "tab5.csv", "tab6.csv", "validation.csv"):
+        rows = list(csv.reader((out / name).open()))
+        assert rows and rows[0][0] in ("iteration", "design")
+    val = list(csv.DictReader((out / "validation.csv").open()))
+    assert {r["output"] for r in val} == {"y_d", "x_d", "r_d", "z_h"}
+    assert "Monte Carlo validation" in proc.stdout and "Summary" in proc.stdout
+    run = json.loads((out / "run.json").read_text())
+    assert {"deterministic_s", "validation_s", "wall_s"} <= set(run)
+
+
+def test_robust_results_design_reads_back(tiny_run):
+    out, _ = tiny_run
+    doc = json.loads((out / "results.json").read_text())
+    d = res.read_design(str(out / "results.json"))
+    np.testing.assert_allclose(d, doc["robust"]["best"]["design"])
+
+
+def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
+    proc = run_cli(
+        "--start", "paper-initial", "--iterations", "1", "--robust-iterations", "2",
+        "--mc-samples", "4", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert doc["deterministic"]["best"]["feasible"] is False  # the paper's start falls
+    assert doc["robust"] is None
+    assert list(doc["validation"]["designs"]) == ["deterministic"]
+    assert "robust stage skipped" in proc.stdout
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--mc-samples", "0"], "must be > 0"),
+        (["--robust-iterations", "-3"], "must be > 0"),
+        (["--sigma=-0.01,0.01"], "--sigma must be >= 0"),
+        (["--sigma", "0.01"], "two numbers"),
+        (["--weights", "paper"], "invalid choice"),
+        (["--start", "nope"], "unknown preset"),
+        (["--out", "/proc/mjx_gait_cannot_write"], "cannot write to output folder"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, message, tmp_path):
+    if "--out" not in args:
+        args = [*args, "--out", str(tmp_path)]
+    proc = run_cli(*args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert not (tmp_path / "results.json").exists()
