@@ -1,12 +1,14 @@
 """Throughput of the MJX evaluator against C MuJoCo, measured side by side in one run.
 
-    python benchmarks/throughput.py [--batches 1 16 64 256] [--json]
+    python benchmarks/throughput.py [--batches 1 16 64 256] [--fosm-batches 1 64] [--json]
 
 Prints rollouts/s of the sharded MJX evaluator (float32, full 4.8 s rollouts of
 the bundled robot) at each batch size, C MuJoCo's ``mujoco.rollout`` with one
 thread per core on the same model and the same controls, their ratio, and the
 evaluator's compile time in a fresh process with an empty persistent cache
-(cold) and with the cache filled (warm).  ``--json`` ends the output with one
+(cold) and with the cache filled (warm), and the cost of FOSM: values plus
+``jax.jacfwd`` sensitivities to (friction, restitution) over values alone, at
+each FOSM batch size (central differences would cost 5).  ``--json`` ends the output with one
 JSON line of the figures.
 """
 
@@ -57,6 +59,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--batches", type=int, nargs="+", default=[1, 16, 64, 256])
     parser.add_argument("--repeats", type=int, default=2, help="timed calls per batch size")
+    parser.add_argument("--fosm-batches", type=int, nargs="*", default=[1, 64])
     parser.add_argument("--json", action="store_true", help="end with one JSON line")
     args = parser.parse_args(argv)
 
@@ -115,6 +118,26 @@ def main(argv=None) -> int:
     ratio = rows[b] / c_rate
     print(f"MJX / C at batch {b}: {ratio:.3f}")
 
+    from mjx_gait import uncertainty as unc
+
+    fosm = {}
+    for b in args.fosm_batches:
+        d = designs(b)
+        jax.block_until_ready(ev(d, [0.1, 0.1]))
+        unc.values_and_jacobians(d, [0.1, 0.1], evaluator=ev)  # compile
+        t = time.perf_counter()
+        jax.block_until_ready(ev(d, [0.1, 0.1]))
+        t_val = time.perf_counter() - t
+        t = time.perf_counter()
+        unc.values_and_jacobians(d, [0.1, 0.1], evaluator=ev)
+        t_jac = time.perf_counter() - t
+        fosm[b] = t_jac / t_val
+        layout = "split" if b < ev.n_devices else "joint"
+        print(
+            f"FOSM batch {b:5d}: values {t_val:.2f} s, values + jacfwd ({layout}) {t_jac:.2f} s, "
+            f"ratio {fosm[b]:.2f}"
+        )
+
     cold, warm = compile_times(16)
     print(f"compile (batch 16, new process): cold {cold:.1f} s, warm cache {warm:.1f} s")
     if args.json:
@@ -124,6 +147,8 @@ def main(argv=None) -> int:
                     "mjx_rollouts_per_s": {str(k): round(v, 3) for k, v in rows.items()},
                     "c_rollouts_per_s": round(c_rate, 3),
                     "mjx_over_c": round(ratio, 4),
+                    "fosm_over_values": round(fosm[max(fosm)], 3) if fosm else None,
+                    "fosm_over_values_by_batch": {str(k): round(v, 3) for k, v in fosm.items()},
                     "compile_cold_s": round(cold, 2),
                     "compile_warm_s": round(warm, 2),
                     "devices": ev.n_devices,

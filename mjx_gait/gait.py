@@ -88,12 +88,25 @@ MJX_SA0 = np.array(
     ]
 )
 
+# The robust optimum of ``python -m mjx_gait.robust`` (seed 0, defaults), robust SA from
+# MJX_SA0: μ_Yd 232.1 mm (σ 4.8), μ_Xd 7.9 mm (3σ 6.2), μ_Rd 1.3° (3σ 3.0) by FOSM; it stands
+# on all 256 Monte Carlo floors of the validation and meets every constraint on 59 % of them.
+MJX_RO0 = np.array(
+    [
+        [0.129934, 0.0, 5.556439, 0.0, 0.0],
+        [2.653589, 10.269862, -14.724684, -0.689376, -0.07767],
+        [0.435472, -1.690634, -4.492741, -5.768225, -0.374646],
+        [-1.685805, -3.800533, 8.094394, 2.324798, 1.243175],
+    ]
+)
+
 #: Named designs (4, 5) [deg], read-only; ``PRESETS[name][None]`` is a batch of one.
 PRESETS: dict[str, np.ndarray] = {
     "paper-initial": PAPER_INITIAL,
     "paper-sa483": PAPER_SA483,
     "paper-ro738": PAPER_RO738,
     "mjx-sa0": MJX_SA0,
+    "mjx-ro0": MJX_RO0,
 }
 for _v in PRESETS.values():
     _v.setflags(write=False)

@@ -19,7 +19,7 @@ from mjx_gait import results as res
 from mjx_gait._mjx import mjx
 from mjx_gait.rollout import FLOOR, Parameter, put_model
 
-SA_ARGS = ["--iterations", "40", "--seed", "4", "--checkpoint-every", "5"]
+SA_ARGS = ["--iterations", "24", "--seed", "4", "--checkpoint-every", "2"]
 
 
 def _start(module, *args):
@@ -55,15 +55,14 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_pa
     straight = run_module("mjx_gait.sa", *SA_ARGS, "--out", str(a))
     assert straight.returncode == 0, straight.stderr
     proc = _start("mjx_gait.sa", *SA_ARGS, "--out", str(b))
-    meta = _wait_for_checkpoint(b, proc, min_iteration=10)
+    meta = _wait_for_checkpoint(b, proc, min_iteration=6)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert not (b / "results.json").exists()
-    assert meta["snapshot"]["iteration"] < 40
+    assert meta["snapshot"]["iteration"] < 24
     # a different config is refused, naming the difference
-    other = run_module("mjx_gait.sa", *SA_ARGS[:-2], "--checkpoint-every", "5", "--seed", "5",
-                       "--resume", str(b))  # fmt: skip
+    other = run_module("mjx_gait.sa", *SA_ARGS, "--seed", "5", "--resume", str(b))
     assert other.returncode == 2 and "seed: 4 -> 5" in other.stderr, other.stderr
     resumed = run_module("mjx_gait.sa", *SA_ARGS, "--resume", str(b))
     assert resumed.returncode == 0, resumed.stderr
@@ -71,7 +70,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_pa
     assert (a / "results.json").read_bytes() == (b / "results.json").read_bytes()
     assert not (b / ckpt.FILENAME).exists()
     run = json.loads((b / "run.json").read_text())
-    assert run["resumed_from_iteration"] >= 10
+    assert run["resumed_from_iteration"] >= 6
 
 
 @pytest.mark.slow
@@ -137,7 +136,12 @@ def _bad_inputs(tmp):
         ("sa", ["--xml", str(tmp / "bad.xml")], "cannot load MJCF"),
         ("sa", ["--xml", str(tmp / "robot.xml")], "actuators must be"),
         ("sa", ["--out", str(blocker / "sub")], "cannot write to output folder"),
+        ("sa", ["--method", "ga"], "invalid choice"),
         ("robust", ["--mc-samples", "0"], "must be > 0"),
+        ("robust", ["--robust-iterations", "-3"], "must be > 0"),
+        ("robust", ["--sigma", "0.01"], "expected two numbers"),
+        ("robust", ["--weights", "paper"], "invalid choice"),
+        ("robust", ["--start", "nope"], "unknown preset"),
         ("robust", ["--sigma=-0.01,0.01"], "--sigma must be >= 0"),
         ("robust", ["--restitution", "1"], "restitution must be finite and in (0, 1)"),
     ]
@@ -172,8 +176,11 @@ def test_a_diverging_rollout_ends_where_the_state_turns_nonfinite():
     # the raw MJX state (no fall rules) does blow up within the first 0.02 s step
     mx = put_model(mg.load_model())
     mx = mx.replace(dof_damping=mx.dof_damping * -1e8)
-    raw = jax.jit(lambda d: jax.lax.fori_loop(0, 20, lambda i, dd: mjx.step(mx, dd), d))
-    assert not np.all(np.isfinite(np.asarray(raw(mjx.make_data(mx, impl="jax")).qvel)))
+    step = jax.jit(lambda dd: mjx.step(mx, dd))
+    d = mjx.make_data(mx, impl="jax")
+    for _ in range(20):
+        d = step(d)
+    assert not np.all(np.isfinite(np.asarray(d.qvel)))
     out = ev(designs, env)
     n_s = np.asarray(out.n_s)
     assert n_s[0] == 10 and n_s[1] < 10

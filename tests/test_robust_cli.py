@@ -64,25 +64,3 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
     assert doc["robust"] is None
     assert list(doc["validation"]["designs"]) == ["deterministic"]
     assert "robust stage skipped" in proc.stdout
-
-
-@pytest.mark.parametrize(
-    "args, message",
-    [
-        (["--mc-samples", "0"], "must be > 0"),
-        (["--robust-iterations", "-3"], "must be > 0"),
-        (["--sigma=-0.01,0.01"], "--sigma must be >= 0"),
-        (["--sigma", "0.01"], "two numbers"),
-        (["--weights", "paper"], "invalid choice"),
-        (["--start", "nope"], "unknown preset"),
-        (["--out", "/proc/mjx_gait_cannot_write"], "cannot write to output folder"),
-    ],
-)
-def test_bad_input_is_one_line_and_exit_2(args, message, tmp_path):
-    if "--out" not in args:
-        args = [*args, "--out", str(tmp_path)]
-    proc = run_cli(*args)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0], proc.stderr
-    assert not (tmp_path / "results.json").exists()
