@@ -38,10 +38,12 @@ def test_import_starts_no_backend():
     assert out.stdout.strip() == "False"
 
 
-def test_atomic_json_refuses_nan_and_keeps_old_file(tmp_path):
+def test_atomic_json_that_cannot_be_written_keeps_old_file(tmp_path):
     path = tmp_path / "r.json"
     res.write_json_atomic(str(path), {"a": 1})
-    with pytest.raises(ValueError):
-        res.write_json_atomic(str(path), {"a": float("nan")})
+    with pytest.raises(TypeError):
+        res.write_json_atomic(str(path), {"a": object()})  # not JSON: fails before any write
+    res.write_json_atomic(str(tmp_path / "n.json"), {"a": float("nan")})
+    assert (tmp_path / "n.json").read_text().strip() == '{\n "a": null\n}'  # NaN never lands
     assert path.read_text().strip() == '{\n "a": 1\n}'
-    assert [p.name for p in tmp_path.iterdir()] == ["r.json"]  # no temporary left behind
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["n.json", "r.json"]  # no temporary

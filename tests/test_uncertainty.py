@@ -90,24 +90,29 @@ def test_bad_fosm_inputs_raise_value_error(ev64_short, kwargs, msg):
 # --------------------------------------------------------------- the robot
 
 
-def test_fosm_values_equal_the_evaluator_and_jacobians_are_nonzero(ev64_short):
-    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
-    f = unc.fosm(designs, evaluator=ev64_short)
+@pytest.fixture(scope="module")
+def fosm_short(ev64_short):
+    """FOSM of two standing gaits and one that falls, in one call (one compile)."""
+    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), mg.PRESETS["paper-sa483"]])
+    return designs, unc.fosm(designs, evaluator=ev64_short)
+
+
+def test_fosm_values_equal_the_evaluator_and_jacobians_are_nonzero(ev64_short, fosm_short):
+    designs, f = fosm_short
     out = ev64_short(designs, [0.1, 0.1])
     for k in unc.OUTPUTS:
         np.testing.assert_allclose(getattr(f.mean, k), np.asarray(getattr(out, k)), atol=1e-9)
-    jy = f.jacobian.y_d
+    jy = f.jacobian.y_d[:2]
     assert jy.shape == (2, 2) and np.all(np.isfinite(jy)) and np.all(np.abs(jy) > 1e-3)
-    assert np.all(np.isfinite(f.std.y_d)) and np.all(f.std.y_d > 0)
+    assert np.all(np.isfinite(f.std.y_d[:2])) and np.all(f.std.y_d[:2] > 0)
 
 
-def test_fosm_of_a_fallen_design_is_infinite_not_nan(ev64_short):
-    paper = mg.PRESETS["paper-sa483"]
-    short = ev64_short(paper[None], [0.1, 0.1])
-    assert int(short.n_s[0]) < 60, "paper-sa483 falls within 1.2 s in this model"
-    f = unc.fosm(paper[None], evaluator=ev64_short)
+def test_fosm_of_a_fallen_design_is_infinite_not_nan(fosm_short):
+    _, f = fosm_short
+    assert int(f.n_s[2]) < 60, "paper-sa483 falls within 1.2 s in this model"
     for k in unc.OUTPUTS:
-        assert np.isinf(getattr(f.std, k)[0])
+        assert np.isinf(getattr(f.std, k)[2])
+        assert not np.isnan(getattr(f.jacobian, k)[2]).any()
 
 
 def test_a_further_parameter_leaves_the_floor_sensitivities_unchanged(ev64_short):
@@ -120,7 +125,10 @@ def test_a_further_parameter_leaves_the_floor_sensitivities_unchanged(ev64_short
     for k in unc.OUTPUTS:
         j2, j3 = getattr(f2.jacobian, k), getattr(f3.jacobian, k)
         assert j3.shape == (1, 3)
-        np.testing.assert_allclose(j3[:, :2], j2, rtol=1e-9, atol=1e-9)
+        # another XLA program (3 tangent rows, not 2) rounds differently, and 1.2 s of
+        # contact dynamics grows that to ~1e-6 relative (measured 2e-6 on CI); a column
+        # mix-up or a parameter leaking into another would be off by O(1)
+        np.testing.assert_allclose(j3[:, :2], j2, rtol=1e-4, atol=1e-6)
     assert abs(f3.jacobian.z_h[0, 2]) > 1e-3  # stiffer servos change the stance height
 
 
