@@ -71,17 +71,6 @@ def _cast(tree, dtype):
     return jax.tree_util.tree_map(f, tree)
 
 
-def with_floor(mx: mjx.Model, floor_pairs, friction, restitution) -> mjx.Model:
-    """The model with the floor's friction and restitution set (traced values).
-
-    Friction goes to both tangential entries of the floor pairs' friction,
-    restitution through ``floor.solref`` to their solref (SPEC §5).
-    """
-    pairs = np.asarray(floor_pairs)
-    mx = _set_friction(mx, pairs, friction)
-    return _set_restitution(mx, pairs, restitution)
-
-
 def _set_friction(mx, floor_pairs, friction):
     f = jnp.asarray(friction, mx.pair_friction.dtype)
     return mx.replace(pair_friction=mx.pair_friction.at[np.asarray(floor_pairs), :2].set(f))
