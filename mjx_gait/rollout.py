@@ -3,7 +3,8 @@
 ``make_rollout`` returns a pure function ``rollout(design, env) -> Outcome``
 that the evaluator vmaps, shards and (later) differentiates with
 ``jax.jacfwd``.  The floor's friction and restitution enter the MJX model as
-traced values (``geom_friction`` and ``geom_solref`` of the floor geom).
+traced values (the floor contact pairs' ``pair_friction`` and ``pair_solref``, set by
+the ``FRICTION`` and ``RESTITUTION`` parameters; further ``Parameter``s work the same way).
 
 Fall rules (they define N_s, the number of completed 0.02 s steps):
 a run fails at the first output step whose end state has a non-finite
