@@ -8,11 +8,14 @@ Public API (see README.md)::
     ref = mg.simulate_reference(mg.PRESETS["paper-sa483"], friction=0.1, restitution=0.1)
     spread = mg.fosm(mg.PRESETS["mjx-sa0"][None], mean=(0.1, 0.1), sigma=(0.01, 0.01))
 
-Importing the package sets no flags and does not start a JAX backend; entry
+Importing the package sets no JAX flags and does not start a JAX backend; entry
 points call ``mjx_gait.runtime.configure()`` for host devices and the
-compilation cache.
+compilation cache.  On Linux it defaults ``MUJOCO_GL`` to ``egl`` when unset
+(MuJoCo picks its GL backend when first imported; see ``mjx_gait._gl``), for
+``mjx_gait.video``.  Figures: ``mjx_gait.plots``; videos: ``mjx_gait.video``.
 """
 
+from mjx_gait import _gl  # noqa: F401  (first: before anything imports mujoco)
 from mjx_gait.evaluator import Evaluator, make_evaluator
 from mjx_gait.gait import (
     FREE,

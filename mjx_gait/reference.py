@@ -32,6 +32,7 @@ def simulate_reference(
     ctrl: np.ndarray | None = None,
     trajectory: bool = False,
     n_output_steps: int = N_OUTPUT_STEPS,
+    on_step=None,
 ) -> Outcome:
     """Simulate one design on one floor in C MuJoCo.
 
@@ -44,6 +45,9 @@ def simulate_reference(
         the design's schedule (e.g. a key-frame file replayed).
       trajectory: also return the centre-of-mass trajectory [mm], (240, 3).
       n_output_steps: 0.02 s steps to simulate.
+      on_step: ``on_step(n, model, data)`` is called at the start (n = 0) and after
+        every completed 0.02 s step (n = 1..N_s), e.g. to render a frame
+        (``mjx_gait.video``); it must not change ``data``'s state.
 
     Returns:
       ``Outcome`` of numpy scalars (float64).
@@ -71,6 +75,8 @@ def simulate_reference(
     good = (d.qpos.copy(), d.qvel.copy())
     com = np.zeros((n_output_steps, 3)) if trajectory else None
     bad = mujoco.mjtWarning.mjWARN_BADQACC
+    if on_step is not None:
+        on_step(0, m, d)
     for j in range(n_output_steps):
         for i in range(n_sub):
             d.ctrl[:] = ctrl[j * n_sub + i]
@@ -96,6 +102,8 @@ def simulate_reference(
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             com[j] = d.subtree_com[info.pelvis_body] * 1000.0
+        if on_step is not None:
+            on_step(n_s, m, d)
     end = d.qpos[:3]
     return Outcome(
         y_d=np.float64((end[1] - start[1]) * 1000.0),

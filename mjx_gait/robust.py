@@ -7,6 +7,7 @@ validation (paper Fig. 1, SPEC §6–7).
                               [--weights default|paper-eq28] [--sigma 0.01,0.01]
                               [--friction 0.1] [--restitution 0.1] [--xml FILE]
                               [--checkpoint-every 25] [--resume DIR]
+                              [--no-figures] [--video]
 
 1. Deterministic SA (500 iterations) from ``paper-initial`` on F = −Y_d + γP
    at the nominal floor (μ_1, μ_2) = (0.1, 0.1).
@@ -20,7 +21,10 @@ validation (paper Fig. 1, SPEC §6–7).
 
 Writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
 ``validation``), ``DIR/run.json`` (wall times) and the tables as CSV
-(``tab3.csv``, ``tab5.csv``, ``tab6.csv``, ``validation.csv``), each atomically.
+(``tab3.csv``, ``tab5.csv``, ``tab6.csv``, ``validation.csv``), each atomically,
+then the paper's figures as PNG (``fig05_com.png`` ... ``fig17_knee_ankle.png``,
+``fosm_vs_mc.png``; see ``mjx_gait.plots``; ``--no-figures`` skips them) and, with
+``--video``, ``walk.mp4`` of the robust optimum (``mjx_gait.video``).
 ``--quick`` runs a short budget from the bundled ``mjx-sa0`` design (the
 deterministic optimum of the default run) so that every stage runs in minutes.
 Both SA stages checkpoint to ``DIR/checkpoint.npz``; ``--resume DIR`` continues.
@@ -413,6 +417,7 @@ def main(argv=None) -> int:
     print(format_validation(doc["validation"]))
     print(summary(doc, walls))
     print(f"wrote {os.path.join(setup.out, 'results.json')} and the CSV tables")
+    sa.write_extras(args, doc, setup, prog, cfg["mean"])
     return 0
 
 

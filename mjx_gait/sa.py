@@ -4,12 +4,15 @@
                           [--replicas 8] [--start paper-initial|FILE] [--out DIR]
                           [--friction 0.1] [--restitution 0.1] [--xml FILE]
                           [--checkpoint-every 25] [--resume DIR]
+                          [--no-figures] [--video]
 
 Runs simulated annealing (``--method sa``, one proposal per iteration as in the
 paper) or parallel tempering (``--method pt``: K replicas, K proposals per
 iteration in one batched evaluator call) on F = −Y_d + γP at the nominal floor
 (μ_1 = μ_2 = 0.1), records the Tab. 3 history (every iteration at which a new
-best feasible design appears), writes ``DIR/results.json`` and prints the table.
+best feasible design appears), writes ``DIR/results.json`` and prints the table,
+then Figs. 5–9 as PNG (``fig05_com.png``, ``fig06_gf1.png`` ... ``fig09_gf4.png``;
+``mjx_gait.plots``; ``--no-figures`` skips them) and, with ``--video``, ``walk.mp4``.
 
 The whole run state is checkpointed to ``DIR/checkpoint.npz`` every N
 iterations and on Ctrl-C; ``--resume DIR`` with the same options continues it
@@ -352,6 +355,14 @@ def add_common_args(p: argparse.ArgumentParser) -> None:
         help="continue the interrupted run in DIR (give the same options as before)",
     )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-figures", action="store_true",
+        help="write no PNG figures (default: the paper's figures into --out, README)",
+    )  # fmt: skip
+    p.add_argument(
+        "--video", action="store_true",
+        help="also render the best design's walk to DIR/walk.mp4 (needs the video extra and GL)",
+    )  # fmt: skip
 
 
 class ArgParser(argparse.ArgumentParser):
@@ -517,7 +528,28 @@ def main(argv=None) -> int:
         f"{out['rollouts']} rollouts in {wall:.0f} s"
     )
     print(f"wrote {os.path.join(setup.out, 'results.json')}")
+    write_extras(args, doc, setup, prog, (cfg["friction"], cfg["restitution"]))
     return 0
+
+
+def write_extras(args, doc: dict, setup: Setup, prog: str, floor) -> None:
+    """Figures (unless ``--no-figures``) and the ``--video``, after the results files
+    are written: a failure here prints one line and never changes the exit status."""
+    if not args.no_figures:
+        from mjx_gait import plots
+
+        plots.write_figures_cli(doc, setup.out, prog, model=setup.model)
+    if args.video:
+        from mjx_gait import video
+
+        best = doc["best"] if doc["kind"] == "sa" else None
+        if best is None:
+            rob = doc.get("robust")
+            best = rob["best"] if rob and rob["best"]["feasible"] else doc["deterministic"]["best"]
+        video.render_cli(
+            best["design"], os.path.join(setup.out, "walk.mp4"), prog, friction=floor[0],
+            restitution=floor[1], model=setup.model,
+        )  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -79,12 +79,15 @@ ROBUST_TINY = ["--quick", "--iterations", "2", "--robust-iterations", "4", "--mc
                "--checkpoint-every", "1"]  # fmt: skip
 
 
-def run_module(module, *args, **kw):
+def run_module(module, *args, figures=False, **kw):
+    """``python -m module --no-progress *args``; ``--no-figures`` too unless ``figures``
+    (the figures' trajectory compile is paid once, by ``robust_tiny_run``)."""
     import subprocess
     import sys
 
+    extra = [] if figures else ["--no-figures"]
     return subprocess.run(
-        [sys.executable, "-m", module, "--no-progress", *args],
+        [sys.executable, "-m", module, "--no-progress", *extra, *args],
         capture_output=True, text=True, timeout=900, **kw,
     )  # fmt: skip
 
@@ -92,4 +95,4 @@ def run_module(module, *args, **kw):
 @pytest.fixture(scope="session")
 def robust_tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("robust")
-    return out, run_module("mjx_gait.robust", *ROBUST_TINY, "--out", str(out))
+    return out, run_module("mjx_gait.robust", *ROBUST_TINY, "--out", str(out), figures=True)

@@ -46,6 +46,26 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     assert {"deterministic_s", "validation_s", "wall_s"} <= set(run)
 
 
+def test_pipeline_leaves_the_figures(tiny_run):
+    from mjx_gait import plots
+
+    out, proc = tiny_run
+    assert proc.returncode == 0, proc.stderr
+    assert "figure not written" not in proc.stderr, proc.stderr
+    doc = json.loads((out / "results.json").read_text())
+    expected = set(plots.FIGURE_FILES)
+    if not doc["robust"]["best"]["feasible"]:  # tiny budget: no robust design to compare
+        expected -= {f"fig{13 + i:02d}_gf{i + 1}.png" for i in range(4)}
+        expected -= {"fig17_knee_ankle.png"}
+    pngs = {p.name for p in out.glob("*.png")}
+    assert pngs == expected, proc.stderr
+    for name in pngs:
+        head = (out / name).read_bytes()[:8]
+        assert head == b"\x89PNG\r\n\x1a\n", name
+    assert "figures in" in proc.stdout
+    assert not list(out.glob(".tmp-*"))
+
+
 def test_robust_results_design_reads_back(tiny_run):
     out, _ = tiny_run
     doc = json.loads((out / "results.json").read_text())
@@ -64,3 +84,4 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
     assert doc["robust"] is None
     assert list(doc["validation"]["designs"]) == ["deterministic"]
     assert "robust stage skipped" in proc.stdout
+    assert not list(tmp_path.glob("*.png"))  # run_module passes --no-figures

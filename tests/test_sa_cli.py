@@ -42,6 +42,17 @@ def test_short_run_writes_results(short_run):
     assert "wall_s" not in doc  # timing kept apart from the results
 
 
+def test_short_run_leaves_figs_5_to_9(short_run):
+    from mjx_gait import plots
+
+    out, proc = short_run
+    assert proc.returncode == 0, proc.stderr
+    assert "figure not written" not in proc.stderr, proc.stderr
+    assert {p.name for p in out.glob("*.png")} == set(plots.SA_FIGURES)
+    for name in plots.SA_FIGURES:
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+
+
 def test_results_design_reads_back(short_run):
     out, _ = short_run
     d = res.read_design(str(out / "results.json"))

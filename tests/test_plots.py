@@ -1,0 +1,99 @@
+"""Figures (``mjx_gait.plots``) from plain data and a small results document."""
+
+import json
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+import mjx_gait as mg
+from mjx_gait import plots
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+def is_png(path) -> bool:
+    with open(path, "rb") as f:
+        return f.read(8) == PNG
+
+
+def robust_doc():
+    det, rob = mg.PRESETS["mjx-sa0"], mg.PRESETS["mjx-ro0"]
+    row = {"y_d": 30.0, "x_d": 5.0, "r_d": 1.0, "z_h": 215.7, "n_s": 240, "sigma_y_d": 2.0,
+           "sigma_x_d": 1.0, "sigma_r_d": 0.5, "sigma_z_h": 0.0}  # fmt: skip
+
+    def out(fs, ms):
+        return {"unit": "mm", "fosm_mean": 1.0, "fosm_std": fs, "mc_mean": 1.0, "mc_std": ms,
+                "mc_over_fosm_std": None}  # fmt: skip
+
+    v = {
+        name: {"outputs": {k: out(fs, 2.0) for k in ("y_d", "x_d", "r_d", "z_h")},
+               "feasible_fraction": ff}
+        for name, fs, ff in (("deterministic", None, 0.1), ("robust", 1.5, 0.6))
+    }  # fmt: skip
+    return {
+        "kind": "robust",
+        "config": {"mean": [0.1, 0.1]},
+        "start": {"design": mg.PRESETS["paper-initial"].tolist()},
+        "deterministic": {"best": {"design": det.tolist(), "feasible": True}, "history": []},
+        "robust": {"best": {"design": rob.tolist(), "feasible": True},
+                   "history": [dict(row, iteration=3), dict(row, iteration=9, y_d=40.0)]},
+        "validation": {"samples": 4, "designs": v},
+    }  # fmt: skip
+
+
+def test_gait_function_cycle_matches_key_poses():
+    d = mg.PRESETS["mjx-sa0"]
+    t, g, tk, gk = plots.gait_function_cycle(d, 3)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(1.2) and g.shape == t.shape
+    np.testing.assert_allclose(tk, [0, 0.3, 0.6, 0.9, 1.2])
+    # the right knee's key poses in the second cycle (k = 4..7) are GF_3 at 0, 0.3, 0.6, 0.9 s
+    kp = np.asarray(mg.key_poses(d))[4:8, 2]
+    np.testing.assert_allclose(np.maximum(gk[:4], 0.0), kp, atol=1e-6)
+
+
+def test_figures_have_labelled_axes_with_units():
+    d = {"a": mg.PRESETS["mjx-sa0"], "b": mg.PRESETS["mjx-ro0"]}
+    com = {"a": np.cumsum(np.ones((240, 3)), 0)}
+    doc = robust_doc()
+    figs = [
+        plots.com_figure(com),
+        plots.gait_function_figure(d, 2),
+        plots.gait_functions_figure(d),
+        plots.history_figure(doc["robust"]["history"], "x_d"),
+        plots.history_figure([], "y_d"),
+        plots.joints_figure(d),
+        plots.validation_figure(doc["validation"]),
+    ]
+    for fig in figs:
+        assert isinstance(fig, Figure)
+        for ax in fig.axes:
+            assert "[" in ax.get_ylabel() and ax.get_ylabel().endswith("]"), ax.get_ylabel()
+        assert any(u in " ".join(ax.get_xlabel() + ax.get_ylabel() for ax in fig.axes)
+                   for u in ("[mm]", "[deg]", "[s]"))  # fmt: skip
+    with pytest.raises(ValueError, match="1..4"):
+        plots.gait_function_figure(d, 5)
+
+
+def test_write_figures_robust_and_sa(tmp_path):
+    doc = robust_doc()
+    com = {"deterministic": np.zeros((240, 3)), "robust": np.ones((240, 3))}
+    written, errors = plots.write_figures(doc, str(tmp_path / "r"), com=com)
+    assert errors == []
+    assert sorted(p.split("/")[-1] for p in written) == sorted(plots.FIGURE_FILES)
+    assert all(is_png(p) for p in written)
+    best = {"design": doc["robust"]["best"]["design"]}
+    sa_doc = {"kind": "sa", "config": {"friction": 0.1}, "start": doc["start"], "best": best}
+    written, errors = plots.write_figures(sa_doc, str(tmp_path / "s"), com_figure_=False)
+    assert errors == [] and [p.split("/")[-1] for p in written] == list(plots.SA_FIGURES[1:])
+
+
+def test_one_failing_figure_keeps_the_others(tmp_path, capsys):
+    doc = robust_doc()
+    doc["validation"] = {"samples": 4, "designs": {"x": {"outputs": {}}}}  # broken section
+    written = plots.write_figures_cli(doc, str(tmp_path), "prog", com_figure_=False)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("prog: warning: figure not written: fosm_vs_mc")
+    assert len(written) == len(plots.FIGURE_FILES) - 2  # no fig05 (no COM), no fosm_vs_mc
+    assert not list(tmp_path.glob(".tmp-*"))
+    json.dumps(doc)  # the document is untouched plain JSON
