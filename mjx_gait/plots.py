@@ -112,12 +112,15 @@ def com_figure(trajectories: Mapping, title: str | None = None) -> Figure:
 
 def gait_function_cycle(design, i: int, n: int = 241):
     """One 1.2 s cycle of GF_i (i = 1..4): (t (n,), GF (n,)) [s, deg], and the key
-    poses (t_k = 0, 0.3, ..., 1.2 s, values rounded to the servo's 0.1°)."""
+    poses (t_k = 0, 0.3, ..., 1.2 s) as the servo is sent them: rounded to its 0.1°,
+    and for the knee (GF_3) clamped at 0 (Eqs. 10–11)."""
     t = np.linspace(0.0, gait.CYCLE_S, n)
     g = np.asarray(gait.gait_function(np.asarray(design, float), t))[:, i - 1]
     tk = np.arange(5) * gait.CONTROL_DT_S
     gk = np.asarray(gait.gait_function(np.asarray(design, float), tk))[:, i - 1]
     gk = np.round(gk / gait.RESOLUTION_DEG) * gait.RESOLUTION_DEG
+    if i == 3:
+        gk = np.maximum(gk, 0.0)
     return t, g, tk, gk
 
 

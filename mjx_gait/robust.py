@@ -323,6 +323,91 @@ def config_from_args(args) -> dict:
     return cfg
 
 
+def pipeline(
+    evaluate, start, cfg: dict, *, progress: bool = True, checkpoint_every: int = 25,
+    saver=None, resume=None, echo=print,
+) -> tuple[dict, dict]:  # fmt: skip
+    """Deterministic SA, robust SA if it found a feasible design, then validation
+    (paper Fig. 1) with ``evaluate``; returns (the results document, wall times [s]).
+
+    ``cfg``: a full config (``config(...)``); ``start``: (4, 5) design [deg].
+    ``saver(stage, det_doc)`` returns the ``checkpoint`` callable of ``sa.run`` for a
+    stage; ``resume``: (checkpoint meta, snapshot) to continue; ``echo`` prints the
+    tables as they come.  ``main`` writes the files; notebooks call this directly.
+    """
+    t0 = time.perf_counter()
+    walls = {}
+    meta0, snap0 = resume if resume else (None, None)
+    det = meta0.get("deterministic") if meta0 else None
+
+    def checkpoint(stage, det_doc=None):
+        return None if saver is None else saver(stage, det_doc)
+
+    common = dict(method=cfg["method"], progress=progress, checkpoint_every=checkpoint_every)
+    if det is None:
+        det = sa.run(
+            sa.deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), start,
+            iterations=cfg["iterations"], seed=cfg["seed"], config=cfg,
+            label="deterministic " + cfg["method"].upper(),
+            checkpoint=checkpoint("deterministic"), resume=snap0, **common,
+        )  # fmt: skip
+        snap0 = None
+    walls["deterministic_s"] = round(time.perf_counter() - t0, 2)
+    echo(sa.format_history(det["history"]))
+    rob = None
+    if det["best"]["feasible"]:
+        t1 = time.perf_counter()
+        rob_obj = robust_objective(
+            evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"]
+        )
+        rob = sa.run(
+            rob_obj, np.asarray(det["best"]["design"]),
+            iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
+            config=robust_config(cfg), label="robust " + cfg["method"].upper(),
+            checkpoint=checkpoint("robust", det), resume=snap0, **common,
+        )  # fmt: skip
+        walls["robust_s"] = round(time.perf_counter() - t1, 2)
+        echo(format_robust_history(rob["history"]))
+    else:
+        echo("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
+    doc = {
+        "schema_version": res.SCHEMA_VERSION,
+        "kind": "robust",
+        "config": cfg,
+        "seed": cfg["seed"],
+        "versions": res.versions(),
+        "start": {"design": res.design_list(start)},
+        "deterministic": det,
+        "robust": rob,
+    }
+    designs = {"deterministic": det["best"]["design"]}
+    if rob is not None and rob["best"]["feasible"]:
+        designs["robust"] = rob["best"]["design"]
+    t2 = time.perf_counter()
+    doc["validation"] = validate(designs, evaluate, cfg)
+    walls["validation_s"] = round(time.perf_counter() - t2, 2)
+    walls["wall_s"] = round(time.perf_counter() - t0, 2)
+    return doc, walls
+
+
+def config(quick: bool = False, **overrides) -> dict:
+    """A full robust-run config: the CLI defaults (``--quick``'s budget if ``quick``)
+    with ``overrides`` (iterations=, robust_iterations=, mc_samples=, start=, seed=,
+    mean=, sigma=, weights=, method=, ...)."""
+    cfg = dict(sa.DEFAULTS, **DEFAULTS)
+    if quick:
+        cfg.update(QUICK)
+    unknown = set(overrides) - set(cfg) - {"quick"}
+    if unknown:
+        raise ValueError(f"unknown robust config entries: {', '.join(sorted(unknown))}")
+    cfg.update(overrides, quick=bool(quick))
+    if "mean" in overrides:
+        cfg["friction"], cfg["restitution"] = (float(v) for v in cfg["mean"])
+    else:
+        cfg["mean"] = [cfg["friction"], cfg["restitution"]]
+    return cfg
+
+
 def main(argv=None) -> int:
     from mjx_gait import checkpoint as ckpt
 
@@ -339,69 +424,25 @@ def main(argv=None) -> int:
     runtime.configure()
     import mjx_gait as mg
 
-    t0 = time.perf_counter()
-    walls = {}
     evaluate = mg.make_evaluator(setup.model)
-    progress = not args.no_progress
     ckpt_path = os.path.join(setup.out, ckpt.FILENAME)
-    meta0, snap0, det = None, None, None
+    meta0, resume = None, None
     if setup.resume:
         meta0, arrays = setup.resume
-        snap0 = sa.snapshot_from(meta0, arrays)
-        det = meta0.get("deterministic")
+        resume = (meta0, sa.snapshot_from(meta0, arrays))
 
     def saver(stage, det_doc=None):
         meta = {"config": cfg, "kind": "robust", "stage": stage, "deterministic": det_doc}
         return lambda snap: sa.save_snapshot(ckpt_path, snap, meta)
 
-    common = dict(method=cfg["method"], progress=progress, checkpoint_every=args.checkpoint_every)
     try:
-        if det is None:
-            det = sa.run(
-                sa.deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), setup.start,
-                iterations=cfg["iterations"], seed=cfg["seed"], config=cfg,
-                label="deterministic " + cfg["method"].upper(),
-                checkpoint=saver("deterministic"), resume=snap0, **common,
-            )  # fmt: skip
-            snap0 = None
-        walls["deterministic_s"] = round(time.perf_counter() - t0, 2)
-        print(sa.format_history(det["history"]))
-        rob = None
-        if det["best"]["feasible"]:
-            t1 = time.perf_counter()
-            rob_obj = robust_objective(
-                evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"]
-            )
-            rob = sa.run(
-                rob_obj, np.asarray(det["best"]["design"]),
-                iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
-                config=robust_config(cfg), label="robust " + cfg["method"].upper(),
-                checkpoint=saver("robust", det), resume=snap0, **common,
-            )  # fmt: skip
-            walls["robust_s"] = round(time.perf_counter() - t1, 2)
-            print(format_robust_history(rob["history"]))
-        else:
-            print("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
+        doc, walls = pipeline(
+            evaluate, setup.start, cfg, progress=not args.no_progress,
+            checkpoint_every=args.checkpoint_every, saver=saver, resume=resume,
+        )  # fmt: skip
     except KeyboardInterrupt:
         print(sa.interrupted_message(prog, setup.out), file=sys.stderr)
         return 130
-    doc = {
-        "schema_version": res.SCHEMA_VERSION,
-        "kind": "robust",
-        "config": cfg,
-        "seed": cfg["seed"],
-        "versions": res.versions(),
-        "start": {"design": res.design_list(setup.start)},
-        "deterministic": det,
-        "robust": rob,
-    }
-    designs = {"deterministic": det["best"]["design"]}
-    if rob is not None and rob["best"]["feasible"]:
-        designs["robust"] = rob["best"]["design"]
-    t2 = time.perf_counter()
-    doc["validation"] = validate(designs, evaluate, cfg)
-    walls["validation_s"] = round(time.perf_counter() - t2, 2)
-    walls["wall_s"] = round(time.perf_counter() - t0, 2)
     for name, text in tables(doc).items():
         res.write_text_atomic(os.path.join(setup.out, name), text)
     res.write_json_atomic(os.path.join(setup.out, "results.json"), doc)

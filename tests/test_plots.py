@@ -49,7 +49,8 @@ def test_gait_function_cycle_matches_key_poses():
     np.testing.assert_allclose(tk, [0, 0.3, 0.6, 0.9, 1.2])
     # the right knee's key poses in the second cycle (k = 4..7) are GF_3 at 0, 0.3, 0.6, 0.9 s
     kp = np.asarray(mg.key_poses(d))[4:8, 2]
-    np.testing.assert_allclose(np.maximum(gk[:4], 0.0), kp, atol=1e-6)
+    np.testing.assert_allclose(gk[:4], kp, atol=1e-6)
+    assert gk.min() >= 0.0  # Eq. 10
 
 
 def test_figures_have_labelled_axes_with_units():
@@ -97,3 +98,37 @@ def test_one_failing_figure_keeps_the_others(tmp_path, capsys):
     assert len(written) == len(plots.FIGURE_FILES) - 2  # no fig05 (no COM), no fosm_vs_mc
     assert not list(tmp_path.glob(".tmp-*"))
     json.dumps(doc)  # the document is untouched plain JSON
+
+
+def _toy_rollout(design, u):
+    import jax.numpy as jnp
+
+    from mjx_gait.rollout import Outcome
+
+    f, r = u[0], u[1]
+    return Outcome(y_d=1000.0 * f + design[0, 0], x_d=100.0 * r, r_d=0.0 * f, z_h=210.0 + 0 * f,
+                   n_s=jnp.int32(240))  # fmt: skip
+
+
+def test_sweep_grid_and_its_figures():
+    from mjx_gait import study
+    from mjx_gait.rollout import FLOOR
+
+    ev = mg.Evaluator.from_rollout(_toy_rollout, params=FLOOR)
+    designs = np.zeros((2, 4, 5))
+    designs[1, 0, 0] = 5.0
+    f, r = np.array([0.05, 0.2, 0.5]), np.array([0.1, 0.4])
+    g = study.floor_map(designs, f, r, evaluator=ev)
+    assert g.outcome.y_d.shape == (2, 3, 2) and g.feasible.shape == (2, 3, 2)
+    np.testing.assert_allclose(g.outcome.y_d[1], 1000 * f[:, None] + 5 + 0 * r, rtol=1e-5)
+    np.testing.assert_allclose(g.outcome.x_d[0], np.tile(100 * r, (3, 1)), rtol=1e-5)
+    assert g.feasible[0].tolist() == (np.abs(100 * r) <= 30)[None].repeat(3, 0).tolist()
+    one = study.sweep(designs, {"restitution": r}, evaluator=ev)
+    np.testing.assert_allclose(one.outcome.y_d[0], [100.0, 100.0], rtol=1e-5)  # friction nominal
+    for fig in (plots.map_figure(g, "y_d", ["a", "b"]), plots.map_figure(g, "feasible"),
+                plots.sweep_figure(one, "x_d")):  # fmt: skip
+        assert isinstance(fig, Figure) and fig.axes[0].get_xlabel().endswith("]")
+    with pytest.raises(ValueError, match="unknown parameter"):
+        study.sweep(designs, {"servo_gain": [1.0]}, evaluator=ev)
+    with pytest.raises(ValueError, match="two parameters"):
+        plots.map_figure(one)
