@@ -22,6 +22,14 @@ padded to a multiple of the device count, vmapped, and split over all local
 devices with ``jax.shard_map`` (one shard per CPU core when entry points call
 ``mjx_gait.runtime.configure``; one per GPU where there are GPUs).  The
 jitted program is compiled once per padded batch size.
+
+On each device the shard is run ``chunk`` rollouts at a time (``jax.lax.map``
+with ``batch_size``: a vmap over ``chunk`` lanes inside a scan over chunks), so
+memory stays bounded and the per-rollout cost stays flat however large the
+batch.  On CPU a vmap wider than a few dozen lanes gets *slower* per lane (the
+working set of one MJX step leaves the cache), so the CPU default is
+``CPU_CHUNK``; on GPUs and TPUs the default is no chunking.  See README,
+"Performance".
 """
 
 from __future__ import annotations
@@ -37,6 +45,27 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_gait.model import load_model, robot_info
 from mjx_gait.rollout import FLOOR, N_OUTPUT_STEPS, Outcome, make_rollout
+
+CPU_CHUNK = 16  #: rollouts vmapped at once per CPU device (benchmarks/throughput.py --chunks)
+
+
+def default_chunk(devices) -> int | None:
+    """``CPU_CHUNK`` on CPU devices; None (the whole shard at once) elsewhere."""
+    return CPU_CHUNK if all(d.platform == "cpu" for d in devices) else None
+
+
+def _chunked(fn, chunk: int | None):
+    """vmap ``fn`` over a shard, ``chunk`` lanes at a time (``None``: all at once)."""
+    vfn = jax.vmap(fn)
+    if chunk is None:
+        return vfn
+
+    def run(d, e):
+        if d.shape[0] <= chunk:
+            return vfn(d, e)
+        return jax.lax.map(lambda de: fn(*de), (d, e), batch_size=chunk)
+
+    return run
 
 
 def _is_tracer(x) -> bool:
@@ -120,11 +149,12 @@ class Evaluator:
         n_output_steps: int = N_OUTPUT_STEPS,
         devices=None,
         params=FLOOR,
+        chunk: int | None | str = "auto",
     ):
         self.model = model
         self.info = robot_info(model)
         self.trajectory = trajectory
-        self._setup(dtype, n_output_steps, devices, params)
+        self._setup(dtype, n_output_steps, devices, params, chunk)
         self.rollout = make_rollout(
             model,
             self.info,
@@ -138,19 +168,19 @@ class Evaluator:
     @classmethod
     def from_rollout(
         cls, rollout, *, params, n_output_steps: int = N_OUTPUT_STEPS, dtype=jnp.float32,
-        devices=None,
+        devices=None, chunk: int | None | str = "auto",
     ) -> Evaluator:  # fmt: skip
         """An evaluator around any pure ``rollout(design (4, 5), env (n,)) -> Outcome``
         (e.g. an analytic stand-in, or your own MJX model): the same batching,
         sharding, FOSM and Monte Carlo machinery, without the bundled robot."""
         self = cls.__new__(cls)
         self.model, self.info, self.trajectory = None, None, False
-        self._setup(dtype, n_output_steps, devices, params)
+        self._setup(dtype, n_output_steps, devices, params, chunk)
         self.rollout = rollout
         self.map = self.batch_map(rollout)
         return self
 
-    def _setup(self, dtype, n_output_steps, devices, params):
+    def _setup(self, dtype, n_output_steps, devices, params, chunk):
         self.dtype = resolve_dtype(dtype)
         self.params = tuple(params)
         if not self.params:
@@ -158,8 +188,16 @@ class Evaluator:
         self.n_output_steps = int(n_output_steps)
         if self.n_output_steps < 1:
             raise ValueError(f"n_output_steps must be >= 1, got {n_output_steps}")
-        self.devices = list(devices) if devices is not None else jax.local_devices()
+        # jax.devices(): every device of every process (== local devices in one process)
+        self.devices = list(devices) if devices is not None else jax.devices()
         self.mesh = Mesh(np.array(self.devices), ("batch",))
+        if chunk == "auto":
+            chunk = default_chunk(self.devices)
+        elif chunk is not None and not (
+            isinstance(chunk, (int, np.integer)) and not isinstance(chunk, bool) and chunk >= 1
+        ):
+            raise ValueError(f"chunk must be a whole number >= 1, None or 'auto', got {chunk!r}")
+        self.chunk = None if chunk is None else int(chunk)
         self._maps = {}  # further batch maps (e.g. values + Jacobians), built on first use
 
     @property
@@ -183,10 +221,15 @@ class Evaluator:
 
     def batch_map(self, fn):
         """Jit, vmap and shard any per-rollout ``fn(design, env) -> pytree`` over
-        a flat batch whose size is a multiple of ``n_devices`` (pad with ``pad``)."""
+        a flat batch whose size is a multiple of ``n_devices`` (``run_flat`` pads);
+        each device runs its shard ``self.chunk`` rollouts at a time."""
         spec = PartitionSpec("batch")
         sharded = jax.shard_map(
-            jax.vmap(fn), mesh=self.mesh, in_specs=(spec, spec), out_specs=spec, check_vma=False
+            _chunked(fn, self.chunk),
+            mesh=self.mesh,
+            in_specs=(spec, spec),
+            out_specs=spec,
+            check_vma=False,
         )
         return jax.jit(sharded)
 
@@ -218,9 +261,30 @@ class Evaluator:
         if n_pad != n:
             args = tuple(jnp.concatenate([a, jnp.repeat(a[:1], n_pad - n, 0)]) for a in args)
         sharding = NamedSharding(self.mesh, PartitionSpec("batch"))
+        if self.multi_process:
+            return self._run_multi_process(fn_map, sharding, n, args)
         args = tuple(jax.device_put(a, sharding) for a in args)
         out = fn_map(*args)
         return jax.tree_util.tree_map(lambda x: x[:n], out)
+
+    @property
+    def multi_process(self) -> bool:
+        """True when the devices span several processes (``jax.distributed``)."""
+        return len({d.process_index for d in self.devices}) > 1
+
+    def _run_multi_process(self, fn_map, sharding, n, args):
+        # Every process passes the same whole batch (as in one process); each puts
+        # only the rows of its own devices, and every process gets the whole result.
+        from jax.experimental import multihost_utils
+
+        if any(_is_tracer(a) for a in args):
+            raise ValueError("a multi-process evaluator takes concrete arrays, not tracers")
+        host = [np.asarray(a) for a in args]
+        args = tuple(
+            jax.make_array_from_callback(h.shape, sharding, lambda idx, h=h: h[idx]) for h in host
+        )
+        out = multihost_utils.process_allgather(fn_map(*args), tiled=True)
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x[:n]), out)
 
     def __call__(self, designs, env) -> Outcome:
         """Outcome of every (design, floor) pair; see the module docstring for shapes."""
@@ -238,6 +302,7 @@ def make_evaluator(
     n_output_steps: int = N_OUTPUT_STEPS,
     devices=None,
     params=FLOOR,
+    chunk: int | None | str = "auto",
 ) -> Evaluator:
     """Build the batched evaluator for the bundled robot (or ``model``/``xml_path``).
 
@@ -251,6 +316,9 @@ def make_evaluator(
       devices: devices to shard over (default: all local devices).
       params: the uncertain parameters each ``env`` row holds (default
         ``FLOOR`` = (friction, restitution)); see ``rollout.Parameter``.
+      chunk: rollouts vmapped at once on each device; ``"auto"`` (default):
+        ``CPU_CHUNK`` on CPU, the whole shard on GPU; ``None``: never chunk.
+        Results do not depend on it beyond float rounding.
     """
     if model is None:
         model = load_model(xml_path=xml_path)
@@ -261,4 +329,5 @@ def make_evaluator(
         n_output_steps=n_output_steps,
         devices=devices,
         params=params,
+        chunk=chunk,
     )

@@ -59,8 +59,14 @@ class Outcome(NamedTuple):
 
 def put_model(m: mujoco.MjModel, dtype=jnp.float32) -> mjx.Model:
     """``mjx.put_model`` with the JAX backend (autodiff) and floats cast to ``dtype``."""
-    mx = mjx.put_model(m, impl="jax")
+    mx = mjx.put_model(m, impl="jax", device=_local_device())
     return _cast(mx, dtype)
+
+
+def _local_device():
+    """None (JAX's default device) in one process; this process's first device under
+    ``jax.distributed``, where the default would be another process's device."""
+    return None if jax.process_count() == 1 else jax.local_devices()[0]
 
 
 def _cast(tree, dtype):
@@ -205,7 +211,7 @@ def make_rollout(
     """
     params = tuple(params)
     mx0 = put_model(m, dtype)
-    d0 = _cast(mjx.make_data(mx0, impl="jax"), dtype)
+    d0 = _cast(mjx.make_data(mx0, impl="jax", device=_local_device()), dtype)
     n_sub = info.n_substeps
     duration = n_output_steps * OUTPUT_DT_S
     cos_tilt = math.cos(math.radians(FALL_TILT_DEG))
