@@ -209,23 +209,26 @@ class Evaluator:
         """Nominal value of each uncertain parameter, (n_params,)."""
         return np.array([p.nominal for p in self.params], dtype=float)
 
-    def cached_map(self, name: str, fn):
-        """``batch_map(fn)`` built once per evaluator under ``name`` (one compile per shape)."""
+    def cached_map(self, name: str, fn, chunk: int | None | str = "same"):
+        """``batch_map(fn, chunk)`` built once per evaluator under ``name`` (one compile
+        per shape)."""
         if name not in self._maps:
-            self._maps[name] = self.batch_map(fn)
+            self._maps[name] = self.batch_map(fn, chunk)
         return self._maps[name]
 
     @property
     def n_devices(self) -> int:
         return len(self.devices)
 
-    def batch_map(self, fn):
+    def batch_map(self, fn, chunk: int | None | str = "same"):
         """Jit, vmap and shard any per-rollout ``fn(design, env) -> pytree`` over
         a flat batch whose size is a multiple of ``n_devices`` (``run_flat`` pads);
-        each device runs its shard ``self.chunk`` rollouts at a time."""
+        each device runs its shard ``chunk`` rollouts at a time (``"same"``:
+        ``self.chunk``)."""
+        chunk = self.chunk if chunk == "same" else chunk
         spec = PartitionSpec("batch")
         sharded = jax.shard_map(
-            _chunked(fn, self.chunk),
+            _chunked(fn, chunk),
             mesh=self.mesh,
             in_specs=(spec, spec),
             out_specs=spec,

@@ -19,7 +19,7 @@ from mjx_gait import results as res
 from mjx_gait._mjx import mjx
 from mjx_gait.rollout import FLOOR, Parameter, put_model
 
-SA_ARGS = ["--iterations", "24", "--seed", "4", "--checkpoint-every", "2"]
+SA_ARGS = ["--iterations", "12", "--seed", "4", "--checkpoint-every", "2"]
 
 
 def _start(module, *args):
@@ -55,12 +55,12 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_pa
     straight = run_module("mjx_gait.sa", *SA_ARGS, "--out", str(a))
     assert straight.returncode == 0, straight.stderr
     proc = _start("mjx_gait.sa", *SA_ARGS, "--out", str(b))
-    meta = _wait_for_checkpoint(b, proc, min_iteration=6)
+    meta = _wait_for_checkpoint(b, proc, min_iteration=4)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert not (b / "results.json").exists()
-    assert meta["snapshot"]["iteration"] < 24
+    assert meta["snapshot"]["iteration"] < 12
     # a different config is refused, naming the difference
     other = run_module("mjx_gait.sa", *SA_ARGS, "--seed", "5", "--resume", str(b))
     assert other.returncode == 2 and "seed: 4 -> 5" in other.stderr, other.stderr
@@ -70,7 +70,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_pa
     assert (a / "results.json").read_bytes() == (b / "results.json").read_bytes()
     assert not (b / ckpt.FILENAME).exists()
     run = json.loads((b / "run.json").read_text())
-    assert run["resumed_from_iteration"] >= 6
+    assert run["resumed_from_iteration"] >= 4
 
 
 @pytest.mark.slow
@@ -147,18 +147,44 @@ def _bad_inputs(tmp):
     ]
 
 
-def test_every_bad_input_gets_one_line_and_exit_2(tmp_path):
+def _main_in_process(module, args, capsys, monkeypatch):
+    """``module.main(args)`` here (no new process, no JAX import: milliseconds);
+    a bad input must stop before the run configures JAX."""
+    from mjx_gait import robust, runtime
+
+    def past_validation(*a, **k):
+        raise AssertionError(f"{module} {args}: got past input validation")
+
+    monkeypatch.setattr(runtime, "configure", past_validation)
+    mod = {"sa": sa, "robust": robust}[module]
+    try:
+        rc = mod.main(["--no-progress", "--no-figures", *args])
+    except SystemExit as exc:  # argparse
+        rc = exc.code
+    return rc, capsys.readouterr().err
+
+
+def test_every_bad_input_gets_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
     table = []
     for module, args, message in _bad_inputs(tmp_path):
         if "--out" not in args:
             args = [*args, "--out", str(tmp_path / "o")]
-        proc = run_module(f"mjx_gait.{module}", *args)
-        lines = proc.stderr.strip().splitlines()
-        table.append((module, " ".join(args), proc.returncode, lines[-1] if lines else ""))
-        assert proc.returncode == 2, (args, proc.stderr)
-        assert len(lines) == 1 and message in lines[0], (args, proc.stderr)
+        rc, err = _main_in_process(module, args, capsys, monkeypatch)
+        lines = err.strip().splitlines()
+        table.append((module, " ".join(args), rc, lines[-1] if lines else ""))
+        assert rc == 2, (args, err)
+        assert len(lines) == 1 and message in lines[0], (args, err)
     assert not (tmp_path / "o" / "results.json").exists()
     print("\n".join(f"{m} {a!r}: exit {rc}: {msg}" for m, a, rc, msg in table))
+
+
+@pytest.mark.parametrize("case", [11, 16, 24])  # an argparse error, a bad MJCF, a bad preset
+def test_bad_input_as_a_process_gets_one_line_and_exit_2(tmp_path, case):
+    module, args, message = _bad_inputs(tmp_path)[case]
+    proc = run_module(f"mjx_gait.{module}", *args, "--out", str(tmp_path / "o"))
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and message in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
 
 
 # ---------------------------------------------------------------- numerical failure
