@@ -15,7 +15,7 @@ Prints, on the bundled robot (float32, default evaluator: all host devices,
 4. compile time of the evaluator (batch 16: trace, lower, compile) in a new
    process, with an empty
    persistent cache (cold) and with it filled (warm);
-5. scaling: ms per rollout and peak memory (ru_maxrss of a fresh process, and
+5. scaling: ms per rollout and peak memory (VmHWM of a fresh process, and
    XLA's temporary buffer size) from batch 16 to 4096, over ``--scaling-steps``
    output steps (1.2 s by default, so that batch 4096 takes minutes, not ten;
    the cost per rollout is proportional to the horizon), chunked as by default
@@ -58,8 +58,13 @@ print(json.dumps({"compile_s": t_compile, "process_s": time.perf_counter() - t0}
 """
 
 SCALING_SNIPPET = r"""
-import json, resource, sys, time
+import json, sys, time
 from mjx_gait import runtime
+def peak_rss_mib():  # VmHWM: this process's own peak (ru_maxrss survives fork + exec)
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
 runtime.configure()
 import jax, numpy as np
 import mjx_gait as mg
@@ -77,7 +82,7 @@ jax.block_until_ready(ev(d, [0.1, 0.1]))
 dt = time.perf_counter() - t
 print(json.dumps({
     "batch": b, "chunk": ev.chunk, "s": dt, "ms_per_rollout": dt / b * 1e3,
-    "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    "peak_rss_mib": peak_rss_mib(),
     "xla_temp_mib": getattr(mem, "temp_size_in_bytes", 0) / 2**20,
 }))
 """
