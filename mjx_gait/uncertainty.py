@@ -141,12 +141,6 @@ def _with_directional_derivative(rollout):
     return f
 
 
-def _jacobian_chunk(ev: Evaluator):
-    """Rows per device at a time for the joint layout: each row carries the primal
-    and n tangents, so ``ev.chunk // (n + 1)`` keeps the working set of a values chunk."""
-    return None if ev.chunk is None else max(1, ev.chunk // (ev.n_params + 1))
-
-
 def values_and_jacobians(designs, u, *, evaluator: Evaluator | None = None, layout: str = "auto"):
     """Outcomes and ∂(Y_d, X_d, R_d, Z_h)/∂u of B designs at parameters ``u``.
 
@@ -173,7 +167,7 @@ def values_and_jacobians(designs, u, *, evaluator: Evaluator | None = None, layo
         raise ValueError(f"layout must be 'auto', 'joint' or 'split', got {layout!r}")
     b, n = shape[0], ev.n_params
     if layout == "joint" or (layout == "auto" and b >= ev.n_devices):
-        fn = ev.cached_map("jacfwd", _with_jacobian(ev.rollout), _jacobian_chunk(ev))
+        fn = ev.cached_map("jacfwd", _with_jacobian(ev.rollout))
         out, jac = ev.run_flat(fn, d, e)
         return jax.tree_util.tree_map(np.asarray, out), np.asarray(jac)
     fn = ev.cached_map("jacfwd-split", _with_directional_derivative(ev.rollout))
