@@ -241,8 +241,8 @@ def main(argv=None) -> int:
     for chunk in ("auto", "0"):
         pts = []
         for bs in args.scaling:
-            if chunk == "0" and bs > 1024:
-                continue  # unchunked 4096 is the memory blow-up chunking avoids
+            if chunk == "0" and bs > 256:
+                continue  # unchunked vmaps of 512+ lanes per device ran > 20 min (2026-12-13)
             r = _child(SCALING_SNIPPET, str(bs), str(steps), chunk)
             pts.append(r)
             print(f"scaling ({'chunk ' + str(r['chunk']) if r['chunk'] else 'unchunked'}, "
