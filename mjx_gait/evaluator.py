@@ -25,9 +25,9 @@ jitted program is compiled once per padded batch size.
 
 On each device the shard is run ``chunk`` rollouts at a time (``jax.lax.map``
 with ``batch_size``: a vmap over ``chunk`` lanes inside a scan over chunks), so
-memory stays bounded and the per-rollout cost stays flat however large the
-batch.  On CPU a vmap wider than a few dozen lanes gets *slower* per lane (the
-working set of one MJX step leaves the cache), so the CPU default is
+memory stays bounded (XLA temporaries 1.5 MiB at any batch) and wide batches
+do not slow down per rollout.  On CPU a vmap wider than a few dozen lanes
+gets *slower* per lane (the working set of one MJX step leaves the cache), so the CPU default is
 ``CPU_CHUNK``; on GPUs and TPUs the default is no chunking.  See README,
 "Performance".
 """
@@ -209,26 +209,23 @@ class Evaluator:
         """Nominal value of each uncertain parameter, (n_params,)."""
         return np.array([p.nominal for p in self.params], dtype=float)
 
-    def cached_map(self, name: str, fn, chunk: int | None | str = "same"):
-        """``batch_map(fn, chunk)`` built once per evaluator under ``name`` (one compile
-        per shape)."""
+    def cached_map(self, name: str, fn):
+        """``batch_map(fn)`` built once per evaluator under ``name`` (one compile per shape)."""
         if name not in self._maps:
-            self._maps[name] = self.batch_map(fn, chunk)
+            self._maps[name] = self.batch_map(fn)
         return self._maps[name]
 
     @property
     def n_devices(self) -> int:
         return len(self.devices)
 
-    def batch_map(self, fn, chunk: int | None | str = "same"):
+    def batch_map(self, fn):
         """Jit, vmap and shard any per-rollout ``fn(design, env) -> pytree`` over
         a flat batch whose size is a multiple of ``n_devices`` (``run_flat`` pads);
-        each device runs its shard ``chunk`` rollouts at a time (``"same"``:
-        ``self.chunk``)."""
-        chunk = self.chunk if chunk == "same" else chunk
+        each device runs its shard ``self.chunk`` rollouts at a time."""
         spec = PartitionSpec("batch")
         sharded = jax.shard_map(
-            _chunked(fn, chunk),
+            _chunked(fn, self.chunk),
             mesh=self.mesh,
             in_specs=(spec, spec),
             out_specs=spec,
@@ -316,7 +313,8 @@ def make_evaluator(
         (derivative checks; switches on ``jax_enable_x64``).
       trajectory: also return the centre-of-mass trajectory ``com`` (B[, P], 240, 3) mm.
       n_output_steps: 0.02 s steps per rollout (240 = the paper's 4.8 s).
-      devices: devices to shard over (default: all local devices).
+      devices: devices to shard over (default: ``jax.devices()``, every device of
+        every process).
       params: the uncertain parameters each ``env`` row holds (default
         ``FLOOR`` = (friction, restitution)); see ``rollout.Parameter``.
       chunk: rollouts vmapped at once on each device; ``"auto"`` (default):
