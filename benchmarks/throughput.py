@@ -11,7 +11,8 @@ Prints, on the bundled robot (float32, default evaluator: all host devices,
    largest batch's schedules) and the same solver settings, one thread per
    core, and the ratio MJX / C at the largest batch;
 3. FOSM cost: values + ``jax.jacfwd`` for (friction, restitution) over values
-   alone at ``--fosm-batch`` (central differences would cost 5);
+   alone at ``--fosm-batch`` (central differences would cost 5), with the
+   default implicit solver tangents and, for comparison, unrolled ones;
 4. compile time of the evaluator (batch 16: trace, lower, compile) in a new
    process, with an empty
    persistent cache (cold) and with it filled (warm);
@@ -154,6 +155,8 @@ def main(argv=None) -> int:
     parser.add_argument("--scaling-steps", type=int, default=60)
     parser.add_argument("--chunks", type=int, nargs="*", default=[8, 16, 32, 0])
     parser.add_argument("--no-profile", action="store_true")
+    parser.add_argument("--no-unrolled", action="store_true",
+                        help="skip FOSM with solver_tangents='unrolled'")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="end with one JSON line")
     args = parser.parse_args(argv)
 
@@ -227,6 +230,13 @@ def main(argv=None) -> int:
           f"ratio {fosm:.2f}   (target <= 2.5; central differences: 5)")  # fmt: skip
     fig.update(fosm_batch=bf, fosm_values_s=round(t_val, 3), fosm_jacfwd_s=round(t_jac, 3),
                fosm_over_values=round(fosm, 3))  # fmt: skip
+    if not args.no_unrolled:  # the same with forward mode through every solver iteration
+        ev_u = mg.make_evaluator(solver_tangents="unrolled")
+        t_unr = timed(lambda: unc.values_and_jacobians(d, [0.1, 0.1], evaluator=ev_u))
+        print(f"FOSM batch {bf}, solver tangents unrolled (MJX's own): values + jacfwd "
+              f"{t_unr:.2f} s, ratio {t_unr / t_val:.2f}")  # fmt: skip
+        fig.update(fosm_unrolled_jacfwd_s=round(t_unr, 3),
+                   fosm_unrolled_over_values=round(t_unr / t_val, 3))  # fmt: skip
 
     cold, warm, warm_total = compile_times(16)
     print(
@@ -251,10 +261,11 @@ def main(argv=None) -> int:
                   f"{r['xla_temp_mib']:7.1f} MiB")  # fmt: skip
         scaling["chunked" if chunk == "auto" else "unchunked"] = pts
     c = [p["ms_per_rollout"] for p in scaling["chunked"]]
-    spread = max(c) / min(c) - 1 if c else float("nan")
-    print(f"scaling spread, chunked, batch {args.scaling[0]}-{args.scaling[-1]}: "
-          f"max/min - 1 = {spread * 100:.0f} %   (target within +-20 %)")  # fmt: skip
-    fig.update(scaling_steps=steps, scaling=scaling, scaling_spread=round(spread, 3))
+    if c:
+        spread = max(c) / min(c) - 1
+        print(f"scaling spread, chunked, batch {args.scaling[0]}-{args.scaling[-1]}: "
+              f"max/min - 1 = {spread * 100:.0f} %   (target within +-20 %)")  # fmt: skip
+        fig.update(scaling_steps=steps, scaling=scaling, scaling_spread=round(spread, 3))
 
     lanes = {}
     for ch in args.chunks:

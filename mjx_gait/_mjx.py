@@ -11,10 +11,14 @@
    (the one-sided limit of nothing happening there).  Simulated values are
    bit-identical; only NaN tangents become finite.  Checked by
    ``tests/test_floor.py::test_floor_parameters_are_traced_in_mjx``.
+3. ``implicit_solver_tangents()``: while a rollout is traced, MJX's constraint
+   solver gets tangents from the implicit function theorem instead of being
+   differentiated through its Newton and line-search iterations (below).
 """
 
 import contextlib
 import io
+import threading
 import types
 
 import jax
@@ -48,3 +52,98 @@ _jp = _JnpWithSafeSqrt("jax.numpy (mjx_gait safe sqrt)")
 _jp.sqrt = safe_sqrt
 if getattr(_solver, "jp", None) is jnp:
     _solver.jp = _jp
+
+
+# ------------------------------------------------------------ implicit solver tangents
+
+_unrolled_solve = _solver.solve
+_patch_lock = threading.RLock()
+_patch_depth = 0
+
+
+def _fields(d):
+    return d.qacc, d.qfrc_constraint, d._impl.efc_force
+
+
+def implicit_solve(m, d):
+    """``solver.solve`` with the same values and implicit-function-theorem tangents.
+
+    The solver minimises the convex constraint cost over qacc; at its minimum the
+    cost's gradient g(qacc, θ) = M qacc − qfrc_smooth − Jᵀ f(J qacc − aref) is 0,
+    so a tangent of the inputs θ moves the solution by
+
+        qacc' = −H⁻¹ (∂g/∂θ) θ'
+
+    with H the solver's own Newton Hessian at the solution (M + Jᵀ C J, the
+    cone's second derivatives included).  ``qfrc_constraint'`` and ``efc_force'``
+    follow from qacc' by the chain rule.  One Hessian factorisation and one
+    triangular solve per tangent replace forward-mode through up to
+    ``opt.iterations`` Newton steps of ``opt.ls_iterations`` line-search steps
+    each.  Both are the derivative of the converged solution; they differ by
+    the solver's residual (measured: 1e-8 relative in float64 over 0.6 s of
+    walking; the central-difference check of ``tests/test_uncertainty.py``
+    holds for either).
+    """
+    leaves, treedef = jax.tree_util.tree_flatten((m, d))
+    # only traced leaves enter the custom-JVP function; MJX needs the rest as is
+    # (numpy index arrays drive Python loops inside the solver)
+    idx = [i for i, x in enumerate(leaves) if isinstance(x, jax.core.Tracer)]
+
+    def rebuild(dyn):
+        ls = list(leaves)
+        for i, x in zip(idx, dyn, strict=True):
+            ls[i] = x
+        return jax.tree_util.tree_unflatten(treedef, ls)
+
+    def residual(dyn, qacc):
+        m, d = rebuild(dyn)
+        ctx = _solver.Context.create(m, d.replace(qacc=qacc), grad=False)
+        grad = ctx.Ma - d.qfrc_smooth - ctx.qfrc_constraint
+        return grad, ctx.qfrc_constraint, ctx.efc_force
+
+    @jax.custom_jvp
+    def solve(dyn):
+        return _fields(_unrolled_solve(*rebuild(dyn)))
+
+    @solve.defjvp
+    def solve_jvp(primals, tangents):
+        (dyn,), (tdyn,) = primals, tangents
+        m, d = rebuild(dyn)
+        out = _fields(_unrolled_solve(m, d))
+        qacc = out[0]
+        zeros = jnp.zeros_like(qacc)
+        _, (dg, _, _) = jax.jvp(residual, (dyn, qacc), (tdyn, zeros))
+        # H⁻¹ dg with MJX's Newton Hessian at the solution: _update_gradient
+        # computes H⁻¹ (Ma − qfrc_smooth − qfrc_constraint), so pass Ma = dg, 0, 0.
+        ctx = _solver.Context.create(m, d.replace(qacc=qacc), grad=False)
+        ctx = ctx.replace(Ma=dg, qfrc_constraint=zeros)
+        t_qacc = -_solver._update_gradient(m, d.replace(qfrc_smooth=zeros), ctx).Mgrad
+        _, (_, t_qfrc, t_efc) = jax.jvp(residual, (dyn, qacc), (tdyn, t_qacc))
+        return out, (t_qacc, t_qfrc, t_efc)
+
+    qacc, qfrc, efc = solve([leaves[i] for i in idx])
+    return d.tree_replace({"qfrc_constraint": qfrc, "qacc": qacc, "_impl.efc_force": efc})
+
+
+@contextlib.contextmanager
+def implicit_solver_tangents(enabled: bool = True):
+    """While active (at trace time), ``mjx.step`` uses ``implicit_solve``.
+
+    MJX looks ``solver.solve`` up when a step is traced, so the swap affects
+    only functions traced inside the block; compiled functions keep what they
+    were traced with.  The lock keeps two threads from tracing with the swap
+    half done; nested blocks are fine.
+    """
+    if not enabled:
+        yield
+        return
+    global _patch_depth
+    with _patch_lock:
+        _solver.solve = implicit_solve
+        _patch_depth += 1
+        try:
+            yield
+        finally:
+            _patch_depth -= 1
+            if _patch_depth == 0:
+                _solver.solve = _unrolled_solve

@@ -150,6 +150,7 @@ class Evaluator:
         devices=None,
         params=FLOOR,
         chunk: int | None | str = "auto",
+        solver_tangents: str = "implicit",
     ):
         self.model = model
         self.info = robot_info(model)
@@ -162,7 +163,9 @@ class Evaluator:
             trajectory=trajectory,
             n_output_steps=self.n_output_steps,
             params=self.params,
+            solver_tangents=solver_tangents,
         )
+        self.solver_tangents = solver_tangents
         self.map = self.batch_map(self.rollout)
 
     @classmethod
@@ -175,6 +178,7 @@ class Evaluator:
         sharding, FOSM and Monte Carlo machinery, without the bundled robot."""
         self = cls.__new__(cls)
         self.model, self.info, self.trajectory = None, None, False
+        self.solver_tangents = None  # whatever ``rollout`` does
         self._setup(dtype, n_output_steps, devices, params, chunk)
         self.rollout = rollout
         self.map = self.batch_map(rollout)
@@ -303,6 +307,7 @@ def make_evaluator(
     devices=None,
     params=FLOOR,
     chunk: int | None | str = "auto",
+    solver_tangents: str = "implicit",
 ) -> Evaluator:
     """Build the batched evaluator for the bundled robot (or ``model``/``xml_path``).
 
@@ -320,6 +325,9 @@ def make_evaluator(
       chunk: rollouts vmapped at once on each device; ``"auto"`` (default):
         ``CPU_CHUNK`` on CPU, the whole shard on GPU; ``None``: never chunk.
         Results do not depend on it beyond float rounding.
+      solver_tangents: ``"implicit"`` (default) or ``"unrolled"``: how ``jax.jacfwd``
+        passes MJX's constraint solver (``rollout.make_rollout``); values do not
+        depend on it.
     """
     if model is None:
         model = load_model(xml_path=xml_path)
@@ -331,4 +339,5 @@ def make_evaluator(
         devices=devices,
         params=params,
         chunk=chunk,
+        solver_tangents=solver_tangents,
     )

@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 from mjx_gait import floor as floor_lib
-from mjx_gait._mjx import mjx
+from mjx_gait._mjx import implicit_solver_tangents, mjx
 from mjx_gait.gait import DURATION_S, joint_targets
 from mjx_gait.model import RobotInfo
 
@@ -35,6 +35,7 @@ OUTPUT_DT_S = 0.02  #: the paper's step [s]
 N_OUTPUT_STEPS = int(round(DURATION_S / OUTPUT_DT_S))  #: 240
 FALL_HEIGHT_M = 0.12  #: pelvis below 120 mm (standing: 215.9 mm) = fallen
 FALL_TILT_DEG = 50.0  #: torso tilted more than 50° from vertical = fallen
+SOLVER_TANGENTS = ("implicit", "unrolled")  #: ``make_rollout(solver_tangents=)``
 
 
 class Outcome(NamedTuple):
@@ -192,6 +193,7 @@ def make_rollout(
     trajectory: bool = False,
     n_output_steps: int = N_OUTPUT_STEPS,
     params: tuple = FLOOR,
+    solver_tangents: str = "implicit",
 ):
     """Build ``rollout(design, env) -> Outcome`` for one design and one floor.
 
@@ -204,12 +206,23 @@ def make_rollout(
         for tests about logic).
       params: the uncertain parameters that ``env`` holds, in order
         (default ``FLOOR`` = (friction, restitution)).
+      solver_tangents: how forward-mode derivatives (``jax.jacfwd``) pass MJX's
+        constraint solver at each physics step: ``"implicit"`` (default) from the
+        implicit function theorem at the solver's solution (``_mjx.implicit_solve``),
+        ``"unrolled"`` through every Newton and line-search iteration, as MJX does.
+        Values are the same either way; the two derivatives agree to the solver's
+        residual.
 
     Returns:
       A pure, jittable function of ``design`` (4, 5) [deg] and ``env``
       (len(params),), by default (friction, restitution).
     """
     params = tuple(params)
+    if solver_tangents not in SOLVER_TANGENTS:
+        raise ValueError(
+            f"solver_tangents must be one of {SOLVER_TANGENTS}, got {solver_tangents!r}"
+        )
+    implicit = solver_tangents == "implicit"
     mx0 = put_model(m, dtype)
     d0 = _cast(mjx.make_data(mx0, impl="jax", device=_local_device()), dtype)
     n_sub = info.n_substeps
@@ -249,7 +262,8 @@ def make_rollout(
         start = d0.qpos[:3]
         yaw0 = heading(d0.qpos[3:7])
         carry0 = (d0, jnp.array(True), jnp.array(0, jnp.int32), yaw0, jnp.zeros((), dtype))
-        (d, _, n_s, _, yaw_acc), com = jax.lax.scan(output_step, carry0, ctrl)
+        with implicit_solver_tangents(implicit):  # swaps the solver while this is traced
+            (d, _, n_s, _, yaw_acc), com = jax.lax.scan(output_step, carry0, ctrl)
         end = d.qpos[:3]
         return Outcome(
             y_d=(end[1] - start[1]) * 1000.0,

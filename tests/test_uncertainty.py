@@ -173,6 +173,41 @@ def test_robust_objective_of_infinite_sigma_is_infinite():
 FD_REL, FD_ABS = 1e-3, 1e-3  # the issue's criterion: relative 1e-3, or absolute 1e-3 [mm|deg]
 
 
+def test_implicit_solver_tangents_equal_the_unrolled_ones_and_values_are_unchanged():
+    """The implicit-function-theorem tangents of the contact solver (the default)
+    against forward mode through every solver iteration, float64, 0.3 s of a
+    walker with both feet switching contact; the solver swap stays inside tracing."""
+    import jax
+
+    from mjx_gait import _mjx
+    from mjx_gait.model import robot_info
+    from mjx_gait.rollout import make_rollout
+
+    m = mg.load_model()
+    design = jnp.asarray(blend(WALKER, 0.5), jnp.float64)
+    u0 = jnp.array([0.1, 0.1], jnp.float64)
+    res = {}
+    for kind in ("implicit", "unrolled"):
+        ro = make_rollout(m, robot_info(m), jnp.float64, n_output_steps=15, solver_tangents=kind)
+
+        def g(u, ro=ro):
+            o = ro(design, u)
+            v = jnp.stack([o.y_d, o.x_d, o.r_d, o.z_h])
+            return v, v
+
+        jac, val = jax.jit(jax.jacfwd(g, has_aux=True))(u0)
+        res[kind] = (np.asarray(val), np.asarray(jac))
+        assert _mjx._solver.solve is _mjx._unrolled_solve  # restored after tracing
+    (v_i, j_i), (v_u, j_u) = res["implicit"], res["unrolled"]
+    np.testing.assert_allclose(v_i, v_u, rtol=1e-12)  # the same primal solver
+    assert np.abs(j_u).max() > 1.0  # real slopes (mm per unit friction), not zeros
+    # both are the derivative of the converged solution: they differ by its residual
+    # (1e-8 relative measured over 0.6 s); a wrong Hessian or sign is off by O(1)
+    np.testing.assert_allclose(j_i, j_u, rtol=1e-5, atol=1e-7)
+    with pytest.raises(ValueError, match="solver_tangents"):
+        make_rollout(m, robot_info(m), solver_tangents="reverse")
+
+
 @pytest.mark.slow
 def test_jacfwd_equals_central_differences_over_full_rollout(ev64):
     """float64, default model, 240 steps, two gaits that stay up; steps (1e-6, 1e-5)."""
