@@ -43,9 +43,20 @@ import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from mjx_gait import programs
 from mjx_gait.model import load_model, robot_info
-from mjx_gait.rollout import FLOOR, N_OUTPUT_STEPS, Outcome, make_rollout
+from mjx_gait.rollout import (
+    FLOOR,
+    FRICTION,
+    N_OUTPUT_STEPS,
+    RESTITUTION,
+    SERVO_GAIN,
+    Outcome,
+    make_rollout,
+)
 
+_OWN_PARAMS = (FRICTION, RESTITUTION, SERVO_GAIN)  # parameters whose code the package owns
+_OWN_MAPS = ("values", "jacfwd", "jacfwd-split")  # maps the package builds (stored on disk)
 CPU_CHUNK = 16  #: rollouts vmapped at once per CPU device (benchmarks/throughput.py --chunks)
 
 
@@ -166,7 +177,8 @@ class Evaluator:
             solver_tangents=solver_tangents,
         )
         self.solver_tangents = solver_tangents
-        self.map = self.batch_map(self.rollout)
+        self._program_key = self._key_for_storing()
+        self.map = self.batch_map(self.rollout, name="values")
 
     @classmethod
     def from_rollout(
@@ -179,6 +191,7 @@ class Evaluator:
         self = cls.__new__(cls)
         self.model, self.info, self.trajectory = None, None, False
         self.solver_tangents = None  # whatever ``rollout`` does
+        self._program_key = None  # an arbitrary rollout: never stored on disk
         self._setup(dtype, n_output_steps, devices, params, chunk)
         self.rollout = rollout
         self.map = self.batch_map(rollout)
@@ -214,19 +227,45 @@ class Evaluator:
         return np.array([p.nominal for p in self.params], dtype=float)
 
     def cached_map(self, name: str, fn):
-        """``batch_map(fn)`` built once per evaluator under ``name`` (one compile per shape)."""
+        """``batch_map(fn)`` built once per evaluator under ``name`` (one compile per shape).
+
+        ``name`` must identify ``fn`` for this evaluator: the package's own maps
+        ("values", "jacfwd", "jacfwd-split") are stored on disk under it
+        (``mjx_gait.programs``)."""
         if name not in self._maps:
-            self._maps[name] = self.batch_map(fn)
+            self._maps[name] = self.batch_map(fn, name=name if name in _OWN_MAPS else None)
         return self._maps[name]
+
+    def _key_for_storing(self) -> str | None:
+        """What, besides the arguments, decides this evaluator's programs; None if
+        something the key cannot see might (``mjx_gait.programs``)."""
+        if self.multi_process or not all(any(p is q for q in _OWN_PARAMS) for p in self.params):
+            return None
+        devices = tuple((d.platform, d.device_kind, d.id) for d in self.devices)
+        return repr(
+            (
+                programs.model_fingerprint(self.model),
+                str(self.dtype),
+                self.n_output_steps,
+                self.trajectory,
+                self.chunk,
+                self.solver_tangents,
+                tuple(p.name for p in self.params),
+                devices,
+            )
+        )
 
     @property
     def n_devices(self) -> int:
         return len(self.devices)
 
-    def batch_map(self, fn):
+    def batch_map(self, fn, *, name: str | None = None):
         """Jit, vmap and shard any per-rollout ``fn(design, env) -> pytree`` over
         a flat batch whose size is a multiple of ``n_devices`` (``run_flat`` pads);
-        each device runs its shard ``self.chunk`` rollouts at a time."""
+        each device runs its shard ``self.chunk`` rollouts at a time.
+
+        Returns a ``programs.StoredProgram`` (called like the jitted function).
+        ``name`` is for the package's own maps, which are kept traced on disk."""
         spec = PartitionSpec("batch")
         sharded = jax.shard_map(
             _chunked(fn, self.chunk),
@@ -235,7 +274,8 @@ class Evaluator:
             out_specs=spec,
             check_vma=False,
         )
-        return jax.jit(sharded)
+        key = None if name is None or self._program_key is None else f"{self._program_key}/{name}"
+        return programs.StoredProgram(jax.jit(sharded), key, NamedSharding(self.mesh, spec))
 
     def padded_size(self, n: int) -> int:
         return int(math.ceil(n / self.n_devices) * self.n_devices)

@@ -171,6 +171,15 @@ def torso_mass(m: mujoco.MjModel) -> Parameter:
     return Parameter("torso_mass", "kg", nominal, apply, _check_positive("torso mass"))
 
 
+def _batched_like(tree, ref):
+    """``tree`` unchanged, bit for bit, but batched wherever ``ref`` is (under
+    ``jax.vmap``).  A scan whose initial carry is unbatched makes ``vmap`` trace
+    its body again for each carry leaf that turns batched (a fixpoint, nested
+    through MJX's solver loops); starting batched, the body is batched once."""
+    same = ref.reshape(-1)[0] == ref.reshape(-1)[0]  # a batched scalar; False only for NaN
+    return jax.tree_util.tree_map(lambda x: jnp.where(same | True, x, x), tree)
+
+
 def heading(quat):
     """Heading [rad] of a body with orientation ``quat`` (w, x, y, z): the angle of
     its forward (+Y) axis projected on the floor, counter-clockwise from +Y."""
@@ -262,6 +271,7 @@ def make_rollout(
         start = d0.qpos[:3]
         yaw0 = heading(d0.qpos[3:7])
         carry0 = (d0, jnp.array(True), jnp.array(0, jnp.int32), yaw0, jnp.zeros((), dtype))
+        carry0 = _batched_like(carry0, design)
         with implicit_solver_tangents(implicit):  # swaps the solver while this is traced
             (d, _, n_s, _, yaw_acc), com = jax.lax.scan(output_step, carry0, ctrl)
         end = d.qpos[:3]
