@@ -14,8 +14,9 @@ Prints, on the bundled robot (float32, default evaluator: all host devices,
    alone at ``--fosm-batch`` (central differences would cost 5), with the
    default implicit solver tangents and, for comparison, unrolled ones;
 4. compile time of the evaluator (batch 16: trace, lower, compile) in a new
-   process, with an empty
-   persistent cache (cold) and with it filled (warm);
+   process, with empty caches (cold) and with them filled by the cold process
+   (warm: the traced program loads from ``mjx_gait.programs``' store and the
+   XLA compile from JAX's persistent cache);
 5. scaling: ms per rollout and peak memory (VmHWM of a fresh process, and
    XLA's temporary buffer size) from batch 16 to 4096, over ``--scaling-steps``
    output steps (1.2 s by default, so that batch 4096 takes minutes, not ten;
