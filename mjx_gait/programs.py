@@ -13,13 +13,14 @@ The key is a SHA-256 over everything that decides the program: this package's
 source files and bundled model files, the versions of jax, jaxlib, mujoco and
 mujoco-mjx, the model's bytes (``mj_saveModel``), the evaluator's settings
 (dtype, horizon, trajectory, chunk, solver tangents, parameters), the devices,
-and the arguments' shapes, dtypes and shardings.  Anything the key cannot see
-is never stored: evaluators built with ``Evaluator.from_rollout``, parameters
-other than the package's own (``FRICTION``, ``RESTITUTION``, ``SERVO_GAIN``),
-several processes (``jax.distributed``), tracer arguments (a call from inside
-your own ``jit``), and any process that has not set a compilation cache
-folder (library use without ``runtime.configure``), or without the ``flatbuffers``
-package that serialisation needs.  Those trace as before.
+the arguments' shapes, dtypes and shardings, and whether ``jax_enable_x64`` is
+on.  Anything the key cannot see is never stored: evaluators built with
+``Evaluator.from_rollout``, parameters other than the package's own
+(``FRICTION``, ``RESTITUTION``, ``SERVO_GAIN``), several processes
+(``jax.distributed``), tracer arguments (a call from inside your own ``jit``),
+a process that has not set a compilation cache folder (library use without
+``runtime.configure``), or one without the ``flatbuffers`` package that
+serialisation needs.  Those trace as before.
 
 A stored file that cannot be read is traced again and rewritten; files are
 written atomically (temporary file, then rename).  Delete the folder to
@@ -121,7 +122,9 @@ class StoredProgram:
         if fn is not None:
             return fn
         _register_outputs()
-        name = hashlib.sha256(repr((source_fingerprint(), self.key, sig)).encode()).hexdigest()
+        # x64 changes the integer and index types inside a trace, not only the arguments'
+        x64 = bool(jax.config.jax_enable_x64)
+        name = hashlib.sha256(repr((source_fingerprint(), self.key, sig, x64)).encode()).hexdigest()
         path = store_dir() / f"{name}.jaxexport"
         exp = None
         if path.exists():
