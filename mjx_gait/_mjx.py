@@ -80,8 +80,9 @@ def implicit_solve(m, d):
     triangular solve per tangent replace forward-mode through up to
     ``opt.iterations`` Newton steps of ``opt.ls_iterations`` line-search steps
     each.  Both are the derivative of the converged solution; they differ by
-    the solver's residual (measured: 1e-8 relative in float64 over 0.6 s of
-    walking; the central-difference check of ``tests/test_uncertainty.py``
+    the solver's residual (measured in float64 over 0.6 s of walking: 1e-8
+    relative for friction, 6e-6 for the small restitution slopes; the
+    central-difference check of ``tests/test_uncertainty.py``
     holds for either).
     """
     leaves, treedef = jax.tree_util.tree_flatten((m, d))

@@ -83,9 +83,14 @@ def model_fingerprint(m: mujoco.MjModel) -> str:
     return hashlib.sha256(buf.tobytes()).hexdigest()
 
 
+@functools.cache
+def _can_serialise() -> bool:
+    return importlib.util.find_spec("flatbuffers") is not None
+
+
 def store_dir() -> Path | None:
-    """The folder for stored programs, or None when storing is off."""
-    if os.environ.get(ENV_SWITCH, "1") == "0" or importlib.util.find_spec("flatbuffers") is None:
+    """The folder for stored programs, or None when storing is off (checked per call)."""
+    if os.environ.get(ENV_SWITCH, "1") == "0" or not _can_serialise():
         return None
     cache = jax.config.jax_compilation_cache_dir
     return Path(cache) / SUBDIR if cache else None

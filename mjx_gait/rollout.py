@@ -176,8 +176,8 @@ def _batched_like(tree, ref):
     ``jax.vmap``).  A scan whose initial carry is unbatched makes ``vmap`` trace
     its body again for each carry leaf that turns batched (a fixpoint, nested
     through MJX's solver loops); starting batched, the body is batched once."""
-    same = ref.reshape(-1)[0] == ref.reshape(-1)[0]  # a batched scalar; False only for NaN
-    return jax.tree_util.tree_map(lambda x: jnp.where(same | True, x, x), tree)
+    on = (ref.reshape(-1)[0] == ref.reshape(-1)[0]) | True  # always True, batched like ref
+    return jax.tree_util.tree_map(lambda x: jnp.where(on, x, x), tree)
 
 
 def heading(quat):

@@ -202,7 +202,8 @@ def test_implicit_solver_tangents_equal_the_unrolled_ones_and_values_are_unchang
     np.testing.assert_allclose(v_i, v_u, rtol=1e-12)  # the same primal solver
     assert np.abs(j_u).max() > 1.0  # real slopes (mm per unit friction), not zeros
     # both are the derivative of the converged solution: they differ by its residual
-    # (1e-8 relative measured over 0.6 s); a wrong Hessian or sign is off by O(1)
+    # (1e-8 / 6e-6 relative for friction / restitution, measured over 0.6 s);
+    # a wrong Hessian or sign is off by O(1)
     np.testing.assert_allclose(j_i, j_u, rtol=1e-5, atol=1e-7)
     with pytest.raises(ValueError, match="solver_tangents"):
         make_rollout(m, robot_info(m), solver_tangents="reverse")
