@@ -44,6 +44,7 @@ def test_a_second_evaluator_loads_the_stored_program_and_gives_the_same_numbers(
     f = jax.jit(lambda d, e: ev1.map(d, e).y_d)
     d, e, _ = ev1.flatten(designs, env)
     np.testing.assert_array_equal(np.asarray(f(d, e)), np.asarray(out1.y_d))
+    assert ev1.map.traced == 1 and len(list(store.glob("*.jaxexport"))) == 1
 
 
 def test_the_key_sees_every_setting_and_unknown_code_is_never_stored(store):
