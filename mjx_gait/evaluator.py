@@ -35,6 +35,8 @@ gets *slower* per lane (the working set of one MJX step leaves the cache), so th
 from __future__ import annotations
 
 import math
+import os
+import sys
 import warnings
 
 import jax
@@ -45,6 +47,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_gait import programs
 from mjx_gait.model import load_model, robot_info
+from mjx_gait.results import FIXED_ZERO, fixed_zero_error
 from mjx_gait.rollout import (
     FLOOR,
     FRICTION,
@@ -84,18 +87,43 @@ def _is_tracer(x) -> bool:
 
 
 def resolve_dtype(dtype) -> jnp.dtype:
-    """float32 (default) or float64; float64 switches on ``jax_enable_x64``."""
+    """float32 (default) or float64; float64 switches on ``jax_enable_x64`` (with a
+    one-line warning that names the caller's line, not this package's)."""
     dt = jnp.dtype(dtype)
     if dt not in (jnp.dtype(jnp.float32), jnp.dtype(jnp.float64)):
         raise ValueError(f"dtype must be float32 or float64, got {dt}")
     if dt == jnp.float64 and not jax.config.jax_enable_x64:
-        warnings.warn("float64 requested: enabling jax_enable_x64 for this process", stacklevel=3)
+        warnings.warn(
+            "float64 requested: enabling jax_enable_x64 for this process",
+            stacklevel=_outside_package_stacklevel(),
+        )
         jax.config.update("jax_enable_x64", True)
     return dt
 
 
-def check_designs(designs) -> np.ndarray:
-    """Validate a batch of designs: shape (B, 4, 5), finite.  Returns float64 numpy."""
+_PACKAGE_PREFIX = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def _outside_package_stacklevel() -> int:
+    """``stacklevel`` for a ``warnings.warn`` in the caller of this function that points
+    at the first frame outside this package (and outside ``runpy``, which runs
+    ``python -m mjx_gait.x``); past the stack's end, Python names ``sys:1`` (one line)."""
+    frame = sys._getframe(1)
+    level = 1
+    while frame is not None and (
+        os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE_PREFIX)
+        or frame.f_globals.get("__name__") == "runpy"
+    ):
+        frame = frame.f_back
+        level += 1
+    return level
+
+
+def check_designs(designs, fixed_zero: bool = True) -> np.ndarray:
+    """Validate a batch of designs: shape (B, 4, 5), finite and, with ``fixed_zero``,
+    b_1 = d_1 = e_1 = 0 (Eq. 22; ``False`` for rollouts of other gaits,
+    ``Evaluator.from_rollout``).  Returns float64 numpy.  The bounds (Eqs. 23–26)
+    are not checked: the evaluator runs designs outside them too."""
     d = np.asarray(designs, dtype=float)
     if d.ndim == 2 and d.shape == (4, 5):
         raise ValueError("designs must be a batch (B, 4, 5); for one design pass design[None]")
@@ -104,6 +132,11 @@ def check_designs(designs) -> np.ndarray:
     if not np.all(np.isfinite(d)):
         b, i, j = np.argwhere(~np.isfinite(d))[0]
         raise ValueError(f"designs[{b}] GF_{i + 1} {'abcde'[j]}_{i + 1} is not finite")
+    if fixed_zero:
+        rows, cols = zip(*FIXED_ZERO, strict=True)
+        bad = np.flatnonzero(np.any(np.abs(d[:, rows, cols]) > 1e-9, axis=1))
+        if bad.size:
+            raise ValueError(fixed_zero_error(d[bad[0]], f"designs[{bad[0]}]"))
     return d
 
 
@@ -286,7 +319,7 @@ class Evaluator:
         if _is_tracer(designs) or _is_tracer(env):
             d, e = jnp.asarray(designs), jnp.asarray(env)
         else:
-            d = check_designs(designs)
+            d = check_designs(designs, fixed_zero=self.model is not None)
             e = check_env(env, d.shape[0], self.params)
         b, n = d.shape[0], self.n_params
         if e.ndim == 1:

@@ -10,8 +10,9 @@ same key deserialises it (well under a second) and only compiles, which the
 persistent cache then answers.
 
 The key is a SHA-256 over everything that decides the program: this package's
-source files and bundled model files, the versions of jax, jaxlib, mujoco and
-mujoco-mjx, the model's bytes (``mj_saveModel``), the evaluator's settings
+source files and its data files (the MJCF and the restitution calibration
+table, wherever ``model.data_dir`` finds them), the versions of jax, jaxlib,
+mujoco and mujoco-mjx, the model's bytes (``mj_saveModel``), the evaluator's settings
 (dtype, horizon, trajectory, chunk, solver tangents, parameters), the devices,
 the arguments' shapes, dtypes and shardings, and whether ``jax_enable_x64`` is
 on.  Anything the key cannot see is never stored: evaluators built with
@@ -41,6 +42,8 @@ import jax
 import mujoco
 import numpy as np
 
+from mjx_gait import model
+
 SUBDIR = "mjx_gait-programs"
 ENV_SWITCH = "MJX_GAIT_STORE_PROGRAMS"  #: "0" = never store or load traced programs
 _PACKAGE_DIR = Path(__file__).resolve().parent
@@ -57,24 +60,42 @@ def _register_outputs() -> None:
         _registered = True
 
 
+DATA_SUFFIXES = (".xml", ".json")  #: data files (MJCF, calibration tables) in the key
+
+
 @functools.cache
 def source_fingerprint() -> str:
-    """Hash of this package's code and data and of the libraries it traces through."""
+    """Hash of this package's code and data and of the libraries it traces through.
+
+    Data: every .xml and .json file of ``model.data_dir()`` (the bundled MJCF and
+    the restitution calibration table that ``floor.solref`` bakes into programs),
+    which in a source checkout is the ``xml/`` beside the package, not inside it."""
     h = hashlib.sha256()
-    files = sorted(
-        p
-        for p in _PACKAGE_DIR.rglob("*")
-        if p.is_file() and p.suffix in (".py", ".xml", ".json") and "__pycache__" not in p.parts
-    )
-    for p in files:
+    for p in _files(_PACKAGE_DIR, (".py", *DATA_SUFFIXES)):
         h.update(str(p.relative_to(_PACKAGE_DIR)).encode())
         h.update(p.read_bytes())
+    try:
+        data = model.data_dir().resolve()
+    except FileNotFoundError:
+        h.update(b"data=none")
+    else:
+        for p in _files(data, DATA_SUFFIXES):
+            h.update(f"data/{p.relative_to(data)}".encode())
+            h.update(p.read_bytes())
     for dist in ("jax", "jaxlib", "mujoco", "mujoco-mjx", "flatbuffers"):
         try:
             h.update(f"{dist}={importlib.metadata.version(dist)}".encode())
         except importlib.metadata.PackageNotFoundError:
             h.update(f"{dist}=none".encode())
     return h.hexdigest()
+
+
+def _files(folder: Path, suffixes) -> list[Path]:
+    return sorted(
+        p
+        for p in folder.rglob("*")
+        if p.is_file() and p.suffix in suffixes and "__pycache__" not in p.parts
+    )
 
 
 def model_fingerprint(m: mujoco.MjModel) -> str:

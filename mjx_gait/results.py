@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import math
 import os
@@ -13,44 +14,95 @@ from mjx_gait.gait import LOWER, PRESETS, UPPER
 
 SCHEMA_VERSION = 1  #: version of the results.json layout
 COEFFS = "abcde"
+#: (row, column) of b_1, d_1, e_1: fixed at 0 by Eq. 22 (GF_1 = a_1 + c_1 sin(ωt))
+FIXED_ZERO = ((0, 1), (0, 3), (0, 4))
+#: ``meta.format`` of an exported key-frame file (``mjx_gait.export.FORMAT``; not imported
+#: from there: ``export`` imports this module)
+KEYFRAMES_FORMAT = "mjx_gait.keyframes"
+
+
+def _dist_version(name: str) -> str:
+    try:
+        return importlib.metadata.version(name)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def versions() -> dict:
-    import jax
-    import mujoco
+    """Installed versions of mjx_gait, mujoco and jax (from the package metadata:
+    nothing is imported)."""
+    return {name: _dist_version(name) for name in ("mjx_gait", "mujoco", "jax")}
 
-    from mjx_gait import __version__
 
-    return {"mjx_gait": __version__, "mujoco": mujoco.__version__, "jax": jax.__version__}
+def fixed_zero_error(design, where: str) -> str | None:
+    """The message for the first of b_1, d_1, e_1 that is not 0 (Eq. 22), or None.
+
+    ``design`` is one (4, 5) design [deg]; ``where`` names it in the message."""
+    for i, j in FIXED_ZERO:
+        v = float(design[i, j])
+        if abs(v) > 1e-9:
+            return (
+                f"{where} GF_{i + 1} {COEFFS[j]}_{i + 1} = {v:g} deg must be 0 "
+                "(Eq. 22: GF_1 = a_1 + c_1 sin(wt))"
+            )
+    return None
 
 
 def check_design(design, where: str = "design", bounds: bool = True) -> np.ndarray:
-    """Validate one (4, 5) design [deg]: shape, finite, inside Eqs. 23–26 (naming the entry)."""
+    """Validate one (4, 5) design [deg]: shape, finite, b_1 = d_1 = e_1 = 0 (Eq. 22)
+    and, with ``bounds``, inside Eqs. 23–26 (naming the entry).
+
+    Returns a float copy: b_1, d_1, e_1 within 1e-9 deg of 0 set to 0 exactly and,
+    with ``bounds``, every entry clipped to its bounds (the same 1e-9 deg tolerance)."""
     try:
         d = np.asarray(design, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"{where}: not a 4 x 5 array of numbers") from None
     if d.shape != (4, 5):
         raise ValueError(f"{where}: must be 4 x 5 (GF_1..GF_4 x a..e), got shape {d.shape}")
-    for i in range(4):
-        for j in range(5):
-            name = f"GF_{i + 1} {COEFFS[j]}_{i + 1}"
-            if not math.isfinite(d[i, j]):
-                raise ValueError(f"{where}: {name} is not finite")
-            if bounds and not (LOWER[i, j] - 1e-9 <= d[i, j] <= UPPER[i, j] + 1e-9):
-                raise ValueError(
-                    f"{where}: {name} = {d[i, j]:g} outside its bounds "
-                    f"[{LOWER[i, j]:g}, {UPPER[i, j]:g}] (Eqs. 23-26)"
-                )
-    return np.clip(d, LOWER, UPPER) if bounds else d
+    bad = np.argwhere(~np.isfinite(d))
+    if bad.size:
+        i, j = bad[0]
+        raise ValueError(f"{where}: GF_{i + 1} {COEFFS[j]}_{i + 1} is not finite")
+    msg = fixed_zero_error(d, f"{where}:")
+    if msg is not None:
+        raise ValueError(msg)
+    d = d.copy()
+    for i, j in FIXED_ZERO:
+        d[i, j] = 0.0
+    if bounds:
+        for i in range(4):
+            for j in range(5):
+                if not (LOWER[i, j] - 1e-9 <= d[i, j] <= UPPER[i, j] + 1e-9):
+                    raise ValueError(
+                        f"{where}: GF_{i + 1} {COEFFS[j]}_{i + 1} = {d[i, j]:g} outside its "
+                        f"bounds [{LOWER[i, j]:g}, {UPPER[i, j]:g}] deg (Eqs. 23-26)"
+                    )
+        d = np.clip(d, LOWER, UPPER)
+    return d
 
 
 def read_design(spec: str, bounds: bool = True) -> np.ndarray:
-    """A preset name or a JSON file: a 4 x 5 list, ``{"design": ...}``, or a results
-    file of ``python -m mjx_gait.sa`` / ``.robust`` (its best design; for a robust
-    run the robust one)."""
+    """The design of a preset name or a JSON file (``read_design_from`` without its source)."""
+    return read_design_from(spec, bounds=bounds)[0]
+
+
+def read_design_from(spec: str, bounds: bool = True) -> tuple[np.ndarray, str]:
+    """A design [deg] and a short text saying where it came from.
+
+    ``spec`` is a preset name (``gait.PRESETS``) or a JSON file holding: a 4 x 5
+    list; ``{"design": ...}``; a results file of ``python -m mjx_gait.sa`` (its
+    best design); a results file of ``python -m mjx_gait.robust`` (the robust
+    best if it is feasible, else the deterministic best, also when the robust
+    stage was skipped); or a key-frame file of ``python -m mjx_gait.export
+    --format json`` (the design in its ``meta.design_deg``).  ``bounds``: check
+    Eqs. 23–26 (Eq. 22 is always checked).
+
+    Returns ``(design (4, 5), source)``, ``source`` e.g. ``"preset mjx-ro0"`` or
+    ``"FILE: deterministic best (the robust best is not feasible)"``.
+    """
     if spec in PRESETS:
-        return np.array(PRESETS[spec], dtype=float)
+        return np.array(PRESETS[spec], dtype=float), f"preset {spec}"
     if not os.path.exists(spec):
         raise ValueError(f"unknown preset or missing file {spec!r} (presets: {', '.join(PRESETS)})")
     try:
@@ -58,19 +110,43 @@ def read_design(spec: str, bounds: bool = True) -> np.ndarray:
             data = json.load(f)
     except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ValueError(f"{spec}: cannot read a design ({type(exc).__name__}: {exc})") from None
-    if isinstance(data, dict) and "schema_version" in data:
-        check_results(data, spec)
-    if isinstance(data, dict):
-        for path in (("robust", "best", "design"), ("best", "design"), ("design",)):
-            node = data
-            for key in path:
-                node = node.get(key) if isinstance(node, dict) else None
-            if node is not None:
-                data = node
-                break
-        else:
-            raise ValueError(f"{spec}: no 'design' or 'best.design' entry")
-    return check_design(data, where=spec, bounds=bounds)
+    design, what = _pick_design(data, spec)
+    return check_design(design, where=spec, bounds=bounds), f"{spec}: {what}"
+
+
+def _best_design(section, where: str, what: str = "best design") -> dict:
+    """``section["best"]``, which must hold a design (one-line error naming ``what``)."""
+    best = section.get("best") if isinstance(section, dict) else None
+    if not isinstance(best, dict) or "design" not in best:
+        raise ValueError(f"{where}: no {what}")
+    return best
+
+
+def _pick_design(data, where: str):
+    """(design, what it is) of a parsed design file (see ``read_design_from``)."""
+    if not isinstance(data, dict):
+        return data, "design"
+    if "schema_version" in data:
+        check_results(data, where)
+    if data.get("kind") == "robust" or "deterministic" in data:
+        det = _best_design(data.get("deterministic"), where, "deterministic best design")
+        rob = data.get("robust")
+        if rob is None:
+            return det["design"], "deterministic best (no robust stage)"
+        rob = _best_design(rob, where, "robust best design")
+        if rob.get("feasible") is True:
+            return rob["design"], "robust best (feasible)"
+        return det["design"], "deterministic best (the robust best is not feasible)"
+    meta = data.get("meta")
+    if isinstance(meta, dict) and meta.get("format") == KEYFRAMES_FORMAT:
+        if "design_deg" not in meta:
+            raise ValueError(f"{where}: key-frame file without meta.design_deg")
+        return meta["design_deg"], "key frames"
+    if "best" in data:
+        return _best_design(data, where)["design"], "best"
+    if "design" in data:
+        return data["design"], "design"
+    raise ValueError(f"{where}: no 'design' or 'best.design' entry")
 
 
 _REQUIRED = {
@@ -94,7 +170,8 @@ def check_results(doc, where: str = "results") -> dict:
     missing = [k for k in _REQUIRED[kind] if k not in doc]
     if missing:
         raise ValueError(f"{where}: incomplete {kind} results, missing {', '.join(missing)}")
-    best = doc["best"] if kind == "sa" else doc["deterministic"].get("best")
+    section = doc if kind == "sa" else doc["deterministic"]
+    best = section.get("best") if isinstance(section, dict) else None
     if not isinstance(best, dict) or "design" not in best:
         raise ValueError(f"{where}: no best design")
     return doc
@@ -137,20 +214,59 @@ def write_text_atomic(path: str, text: str) -> None:
 
 def write_atomic(path: str, write, binary: bool = False) -> None:
     """Call ``write(f)`` on a temporary file in ``path``'s folder, fsync it and rename
-    it over ``path``: readers (and a crash) see the old file or the whole new one.
+    it over ``path``, then fsync the folder: readers (and a crash) see the old file or
+    the whole new one.  The file gets mode 0666 & ~umask, as ``open`` would give it.
     On any error the temporary file is removed and the old file kept."""
     folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=folder)  # mode 0600 whatever the umask
     try:
         with os.fdopen(fd, "wb" if binary else "w") as f:
             write(f)
             f.flush()
+            _chmod(f.fileno(), tmp, 0o666 & ~_umask())
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+    _fsync_dir(folder)
+
+
+def _umask() -> int:
+    """The process umask, read without changing it where Linux tells it
+    (``/proc/self/status``); elsewhere set and restored at once."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _chmod(fd: int, path: str, mode: int) -> None:
+    if hasattr(os, "fchmod"):
+        os.fchmod(fd, mode)
+    else:  # Windows: only the read-only bit means anything
+        os.chmod(path, mode)
+
+
+def _fsync_dir(folder: str) -> None:
+    """fsync a folder so that a rename in it survives a crash (where the OS can)."""
+    try:
+        dfd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(dfd)
+    except OSError:  # e.g. Windows, some network file systems
+        pass
+    finally:
+        os.close(dfd)
 
 
 def check_out_dir(path: str) -> str:

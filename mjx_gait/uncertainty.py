@@ -236,7 +236,7 @@ def finite_difference(
     steps), which dominates the small restitution derivatives below 1e-5.
     """
     ev = evaluator or default_evaluator("float64")
-    d = check_designs(designs)
+    d = check_designs(designs, fixed_zero=ev.model is not None)
     u, _ = _mean_sigma(ev, mean, 0.0)
     n = ev.n_params
     h = np.asarray(step, dtype=float).reshape(-1)
@@ -255,27 +255,44 @@ def finite_difference(
     return Outputs(*jac)
 
 
+MAX_REDRAWS = 100  #: rounds of redrawing invalid samples before ``sample_parameters`` gives up
+
+
 def sample_parameters(n: int, mean, sigma, seed: int = 0, params=None) -> np.ndarray:
     """N samples u ~ N(mean, diag σ²), (N, n), from ``seed`` (numpy PCG64).
 
     Samples that the model cannot take (friction ≤ 0, restitution outside
-    (0, 1)) are redrawn, so the distribution is the normal truncated to the
-    valid range; with the paper's 0.1 ± 0.01 that never happens (10 σ away).
+    (0, 1)) are redrawn, up to ``MAX_REDRAWS`` rounds, so the distribution is the
+    normal truncated to the valid range; with the paper's 0.1 ± 0.01 that never
+    happens (10 σ away).
     """
     if int(n) != n or n < 1:
         raise ValueError(f"samples must be a whole number >= 1, got {n}")
     mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
     rng = np.random.default_rng(seed)
     u = mean + sigma * rng.standard_normal((int(n), mean.size))
-    for _ in range(100):
+    checked = [(i, p) for i, p in enumerate(params or ()) if p.check is not None]
+
+    def invalid(u):
         bad = np.zeros(len(u), bool)
-        for i, p in enumerate(params or ()):
-            if p.check is not None:
-                bad |= ~_valid(p, u[:, i])
+        for i, p in checked:
+            bad |= ~_valid(p, u[:, i])
+        return bad
+
+    bad = invalid(u)
+    for _ in range(MAX_REDRAWS):
         if not bad.any():
-            return u
+            break
         u[bad] = mean + sigma * rng.standard_normal((int(bad.sum()), mean.size))
-    raise ValueError("sigma is so wide that most samples fall outside the valid parameter range")
+        bad = invalid(u)  # the last redraw is checked too
+    if bad.any():
+        names = ", ".join(p.name for _, p in checked)
+        raise ValueError(
+            f"{int(bad.sum())} of {len(u)} samples still outside the valid range of ({names}) "
+            f"after {MAX_REDRAWS} redraws: sigma {sigma.tolist()} is too wide for mean "
+            f"{mean.tolist()} (parameter units)"
+        )
+    return u
 
 
 def _valid(p, values) -> np.ndarray:
@@ -312,7 +329,7 @@ def monte_carlo(
       ``MonteCarlo``: mean, std (ddof 1), feasible and survived fractions.
     """
     ev = evaluator or default_evaluator()
-    d = check_designs(designs)
+    d = check_designs(designs, fixed_zero=ev.model is not None)
     u, s = _mean_sigma(ev, mean, sigma)
     samples = sample_parameters(n, u, s, seed, ev.params)
     per = min(max(1, int(chunk) // d.shape[0]), len(samples))
