@@ -19,14 +19,14 @@ import os
 import subprocess
 import sys
 
-from mjx_gait import sa
+from mjx_gait import search
 
 
 def run_one(method, seed, iterations, replicas, out, reuse):
     path = os.path.join(out, "results.json")
     if reuse and os.path.exists(path):
         doc = json.load(open(path))
-        want = dict(sa.DEFAULTS, iterations=iterations, method=method, seed=seed)
+        want = dict(search.DEFAULTS, iterations=iterations, method=method, seed=seed)
         if method == "pt":
             want["replicas"] = replicas
         cfg = doc["config"]

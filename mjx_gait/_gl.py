@@ -1,7 +1,7 @@
 """Pick MuJoCo's OpenGL backend before anything imports ``mujoco`` (``mjx_gait.video``).
 
 MuJoCo reads ``MUJOCO_GL`` once, when it is first imported.  On Linux this
-module (imported first by ``mjx_gait/__init__``):
+module (imported by every module of the package that imports MuJoCo, before it):
 
 * sets ``MUJOCO_GL=egl`` when it is unset and libEGL is installed, so offscreen
   rendering works on headless machines (Mesa's software EGL included);

@@ -21,6 +21,9 @@ import io
 import threading
 import types
 
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 

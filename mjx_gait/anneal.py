@@ -1,4 +1,4 @@
-"""Simulated annealing and parallel tempering over bounded gait designs (SPEC §6).
+"""Simulated annealing and parallel tempering over bounded gait designs (docs/annealing.md).
 
 Kernels in the optax/blackjax/evosax style: a factory closes over the
 hyperparameters and returns pure functions; the state is a small NamedTuple;

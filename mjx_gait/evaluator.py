@@ -39,6 +39,9 @@ import os
 import sys
 import warnings
 
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import mujoco

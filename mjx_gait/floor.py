@@ -1,4 +1,4 @@
-"""Floor friction and restitution as MuJoCo contact parameters (SPEC §5, Eqs. 12–13).
+"""Floor friction and restitution as MuJoCo contact parameters (docs/model.md, Eqs. 12–13).
 
 Friction μ_1 is the contact's sliding friction: the only contacts are the
 explicit ``<pair>`` elements between the floor and the soles and torso, and
@@ -12,11 +12,11 @@ spring-damper.  We use MuJoCo's *direct* reference parameters
 ``solref = (−k, −b)``: a fixed stiffness ``k = FLOOR_STIFFNESS`` [1/s²] and a
 damping ``b(e)`` [1/s] calibrated in the engine by drop tests, because the
 closed-form damped-oscillator mapping is measurably wrong for a contact that
-cannot pull (SPEC §5).  ``b(e)`` is a monotone cubic Hermite (PCHIP)
+cannot pull (docs/model.md).  ``b(e)`` is a monotone cubic Hermite (PCHIP)
 interpolant of ln b over the calibrated e grid: monotone decreasing and C¹ in
 e, so ``jax.jacfwd`` sees a well-defined ∂b/∂e.
 
-Restitution is *defined* by the drop test in ``drop_test_xml``: a 0.1 kg box,
+Restitution is *defined* by the drop test of ``floorcheck.drop_test_xml``: a 0.1 kg box,
 100 × 60 × 20 mm, dropped flat with its bottom ``DROP_HEIGHT_M`` above the
 floor, rebounds to an apex; e = √((z_apex − z_rest) / (z_drop − z_rest)),
 heights of the box's bottom, with z_rest its resting height (the floor's static
@@ -43,72 +43,6 @@ DROP_BOX_HALF_M = (0.05, 0.03, 0.01)  #: drop-test box half sizes [m]
 DROP_BOX_MASS_KG = 0.1
 CALIBRATION_FILE = "restitution_calibration.json"
 
-DROP_TEST_TEMPLATE = """
-<mujoco model="drop_test">
-  <option timestep="{timestep}" integrator="Euler" cone="{cone}" solver="Newton"
-          iterations="{iterations}" ls_iterations="{ls_iterations}" tolerance="{tolerance}"/>
-  <worldbody>
-    <geom name="floor" type="plane" size="0 0 0.05" contype="0" conaffinity="0"/>
-    <body name="box" pos="0 0 {z0}">
-      <freejoint/>
-      <geom name="box" type="box" size="{hx} {hy} {hz}" mass="{mass}" contype="0"
-            conaffinity="0"/>
-    </body>
-  </worldbody>
-  <contact>
-    <pair geom1="floor" geom2="box" condim="{condim}"
-          friction="{friction} {friction} {rest_friction}" solref="{solref0} {solref1}"
-          solreffriction="{solreffriction}" solimp="{solimp}"/>
-  </contact>
-</mujoco>
-"""
-
-
-def drop_test_xml(
-    restitution: float,
-    friction: float = 0.1,
-    height_m: float = DROP_HEIGHT_M,
-    robot=None,
-    solref_override=None,
-    mass_kg: float = DROP_BOX_MASS_KG,
-) -> str:
-    """MJCF of the drop/slide-test box over the robot's floor.
-
-    The solver options and the floor contact (first floor pair: condim,
-    solimp, solreffriction, torsional/rolling friction) are copied from
-    ``robot`` (an ``MjModel`` of the biped; the bundled one if None), so the
-    test floor is the robot's floor.
-    """
-    import mujoco
-
-    from mjx_gait.model import default_xml_path, floor_pairs
-
-    if robot is None:
-        robot = mujoco.MjModel.from_xml_path(default_xml_path())
-    ip = floor_pairs(robot)[0]
-    ref = solref_override if solref_override is not None else solref(restitution)
-    hx, hy, hz = DROP_BOX_HALF_M
-    fmt = lambda v: " ".join(f"{x:.17g}" for x in np.ravel(v))  # noqa: E731
-    return DROP_TEST_TEMPLATE.format(
-        timestep=robot.opt.timestep,
-        cone="elliptic" if robot.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC else "pyramidal",
-        iterations=robot.opt.iterations,
-        ls_iterations=robot.opt.ls_iterations,
-        tolerance=robot.opt.tolerance,
-        condim=int(robot.pair_dim[ip]),
-        friction=friction,
-        rest_friction=fmt(robot.pair_friction[ip, 2:]),
-        solref0=float(ref[0]),
-        solref1=float(ref[1]),
-        solreffriction=fmt(robot.pair_solreffriction[ip]),
-        solimp=fmt(robot.pair_solimp[ip]),
-        z0=height_m + hz,
-        hx=hx,
-        hy=hy,
-        hz=hz,
-        mass=mass_kg,
-    )
-
 
 def restitution_from_trace(bottom_z_m: np.ndarray, rest_z_m: float, height_m: float) -> float:
     """e from the height of the box's bottom over time (first rebound apex).
@@ -131,7 +65,7 @@ def restitution_from_trace(bottom_z_m: np.ndarray, rest_z_m: float, height_m: fl
 @functools.lru_cache(maxsize=1)
 def calibration() -> dict:
     """The shipped calibration table (``xml/restitution_calibration.json``)."""
-    from mjx_gait.model import data_dir
+    from mjx_gait.data import data_dir
 
     text = (data_dir() / CALIBRATION_FILE).read_text()
     table = json.loads(text)

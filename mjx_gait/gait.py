@@ -1,15 +1,18 @@
-"""Gait functions and the paper's gait-to-servo schedule (SPEC §2–3).
+"""Gait functions and the paper's gait-to-servo schedule (docs/model.md).
 
 A *design* is a (4, 5) array in degrees: rows GF_1..GF_4, columns
-(a, b, c, d, e) of Eq. 1.  Everything here is pure ``jax.numpy`` and takes a
-batch of designs, shape (..., 4, 5); it is jittable and vmappable.
+(a, b, c, d, e) of Eq. 1.  Every function takes a batch of designs, shape
+(..., 4, 5), and is jittable and vmappable.  ``key_poses`` runs on numpy arrays
+in numpy (no JAX imported: ``mjx_gait.export`` writes key frames without JAX) and
+on JAX arrays or tracers in ``jax.numpy``; the other functions use ``jax.numpy``,
+imported when first called.
 
 Servo order (the actuator order of ``xml/biped.xml``)::
 
     0 r_hip_roll   1 r_hip_pitch   2 r_knee   3 r_ankle_pitch   4 r_ankle_roll
     5 l_hip_roll   6 l_hip_pitch   7 l_knee   8 l_ankle_pitch   9 l_ankle_roll
 
-Sign conventions (SPEC §3): positive hip roll sways the pelvis toward the
+Sign conventions (docs/model.md): positive hip roll sways the pelvis toward the
 robot's right (+X) with the feet on the floor, and ankle roll = −hip roll keeps
 the soles parallel to the floor; positive hip pitch swings the thigh forward,
 positive knee bends the knee, positive ankle pitch lifts the toes, so hip 30° /
@@ -18,7 +21,8 @@ knee 60° / ankle 30° lifts the foot with the sole level.
 
 from __future__ import annotations
 
-import jax.numpy as jnp
+import sys
+
 import numpy as np
 
 CYCLE_S = 1.2  #: one gait cycle [s] (Eq. 2: ω = 2π / 1.2 s)
@@ -140,6 +144,8 @@ def gait_function(design, t_s):
     Returns:
       (..., T..., 4) values of GF_1..GF_4 [deg].
     """
+    import jax.numpy as jnp
+
     design = jnp.asarray(design)
     wt = OMEGA * jnp.asarray(t_s)[..., None]
     basis = jnp.stack(
@@ -150,21 +156,36 @@ def gait_function(design, t_s):
     return (d * basis).sum(-1)
 
 
-def key_poses(design):
-    """Servo commands at the 17 control points t_k = 0.3 k s (SPEC §3, Eqs. 3–11).
+def _namespace(x):
+    """``jax.numpy`` for a JAX array or tracer, else ``numpy`` (JAX is never imported here)."""
+    jax = sys.modules.get("jax")
+    if jax is not None and isinstance(x, jax.Array):
+        import jax.numpy as jnp
 
-    Includes the start (0.3 s) and stop (3.3 s) leg lifts, standing (0) for
-    t ≤ 0 and t > 3.3 s, the knee clamp (Eqs. 10–11), the left leg shifted by
-    +0.6 s, θ_1 on both hip rolls and −θ_1 on both ankle rolls, and rounding
-    to the servo's 0.1° resolution.  e_i has no effect (sin(2ω·0.3k) = 0).
+        return jnp
+    return np
+
+
+def key_poses(design):
+    """Servo commands at the 17 control points t_k = 0.3 k s (Eqs. 3–11).
+
+    Includes the start (0.3 s, Eqs. 7–9) and stop (3.3 s, Eqs. 4–6) leg lifts,
+    standing (0) for t ≤ 0 and t > 3.3 s (Eq. 3), the knee clamp (Eqs. 10–11),
+    the left leg shifted by +0.6 s, θ_1 on both hip rolls and −θ_1 on both ankle
+    rolls, and rounding to the servo's 0.1° resolution.  e_i has no effect
+    (sin(2ω·0.3k) = 0).
+
+    The same operations run in numpy for numpy input (or lists) and in
+    ``jax.numpy`` for JAX arrays and tracers; in float64 the two agree bit for bit.
 
     Args:
       design: (..., 4, 5) gait coefficients [deg].
 
     Returns:
-      (..., 17, 10) servo targets [deg] in ``SERVOS`` order.
+      (..., 17, 10) servo targets [deg] in ``SERVOS`` order (numpy for numpy input).
     """
-    design = jnp.asarray(design)
+    xp = _namespace(design)
+    design = xp.asarray(design) if xp is not np else np.asarray(design, dtype=float)
     a, b, c, d = (design[..., j][..., None, :] for j in range(4))  # (..., 1, 4)
     k = np.arange(N_CONTROL_POINTS)
 
@@ -174,22 +195,21 @@ def key_poses(design):
 
     right = at(k)  # θ_1..θ_4 at t_k
     left = at(k + 2)  # GF_2..4(t + 0.6 s): θ_5..θ_7 (column 0 unused)
-    theta1 = right[..., 0]
-    r = right[..., 1:]
-    l_ = left[..., 1:]
-    lift = jnp.asarray(LIFT_DEG)
-    r = jnp.where((k == STOP_LIFT_K)[:, None], lift, r)
-    l_ = jnp.where((k == START_LIFT_K)[:, None], lift, l_)
-    walking = ((k > 0) & (k <= LAST_WALK_K))[:, None]
-    theta1 = jnp.where(walking[:, 0], theta1, 0.0)
-    r = jnp.where(walking, r, 0.0)
-    l_ = jnp.where(walking, l_, 0.0)
-    r = r.at[..., 1].max(0.0)  # Eq. 10: right knee never bends backwards
-    l_ = l_.at[..., 1].max(0.0)  # Eq. 11
-    poses = jnp.concatenate(
-        [theta1[..., None], r, -theta1[..., None], theta1[..., None], l_, -theta1[..., None]], -1
+    lift = np.asarray(LIFT_DEG)
+    r = xp.where((k == STOP_LIFT_K)[:, None], lift, right[..., 1:])  # Eqs. 4–6
+    l_ = xp.where((k == START_LIFT_K)[:, None], lift, left[..., 1:])  # Eqs. 7–9
+    walking = (k > 0) & (k <= LAST_WALK_K)  # Eq. 3
+    theta1 = xp.where(walking, right[..., 0], 0.0)[..., None]
+    r = xp.where(walking[:, None], r, 0.0)
+    l_ = xp.where(walking[:, None], l_, 0.0)
+
+    def knee_clamped(leg):  # Eqs. 10–11: knees never bend backwards
+        return xp.concatenate([leg[..., :1], xp.maximum(leg[..., 1:2], 0.0), leg[..., 2:]], -1)
+
+    poses = xp.concatenate(
+        [theta1, knee_clamped(r), -theta1, theta1, knee_clamped(l_), -theta1], -1
     )
-    return jnp.round(poses / RESOLUTION_DEG) * RESOLUTION_DEG
+    return xp.round(poses / RESOLUTION_DEG) * RESOLUTION_DEG
 
 
 def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATION_S):
@@ -197,7 +217,9 @@ def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATI
 
     The servo moves at constant velocity between control points (linear
     interpolation of ``key_poses``).  The target applied during physics step i
-    is the command at that step's start time t = i·dt.
+    is the command at that step's start time t = i·dt.  Like ``key_poses`` it
+    runs in numpy (float64) for numpy input — the C MuJoCo reference uses that —
+    and in ``jax.numpy`` for JAX arrays and tracers (the MJX rollout).
 
     Args:
       designs: (B, 4, 5) (or (4, 5)) gait coefficients [deg].
@@ -207,13 +229,14 @@ def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATI
     Returns:
       (B, n_physics_steps, 10) targets [rad] (or (n_physics_steps, 10)).
     """
+    xp = _namespace(designs)
     n = int(round(duration_s / timestep_s))
-    poses = jnp.deg2rad(key_poses(designs))  # (..., 17, 10)
-    u = jnp.arange(n) * (timestep_s / CONTROL_DT_S)  # position in control intervals
-    k0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, N_CONTROL_POINTS - 2)
-    frac = (u - k0)[:, None].astype(poses.dtype)
-    p0 = jnp.take(poses, k0, axis=-2)
-    p1 = jnp.take(poses, k0 + 1, axis=-2)
+    poses = xp.deg2rad(key_poses(designs))  # (..., 17, 10)
+    u = np.arange(n) * (timestep_s / CONTROL_DT_S)  # position in control intervals
+    k0 = np.clip(np.floor(u).astype(np.int32), 0, N_CONTROL_POINTS - 2)
+    frac = xp.asarray((u - k0)[:, None]).astype(poses.dtype)
+    p0 = xp.take(poses, k0, axis=-2)
+    p1 = xp.take(poses, k0 + 1, axis=-2)
     return p0 + frac * (p1 - p0)
 
 

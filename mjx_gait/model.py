@@ -7,18 +7,21 @@ here (MuJoCo Playground habit) and carried in a small ``RobotInfo``.
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import NamedTuple
 
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
 import mujoco
 import numpy as np
 
 from mjx_gait import floor as floor_lib
+from mjx_gait.data import data_dir, default_xml_path  # noqa: F401  (re-exported)
 from mjx_gait.gait import SERVOS
 
 #: Name of the floor geom whose contact parameters carry friction and restitution.
 FLOOR_GEOM = "floor"
-#: Body whose origin is the robot's centre: midpoint of the hip-roll axes (SPEC §4).
+#: Body whose origin is the robot's centre: midpoint of the hip-roll axes (docs/model.md).
 PELVIS_BODY = "pelvis"
 #: Geoms allowed to touch the floor.
 CONTACT_GEOMS = ("r_sole", "l_sole", "torso")
@@ -26,24 +29,6 @@ CONTACT_GEOMS = ("r_sole", "l_sole", "torso")
 STANDING_HIP_HEIGHT_MM = 215.9
 #: Total mass of the bundled robot [kg], the sum of the masses in xml/biped.xml.
 TOTAL_MASS_KG = 1.662
-
-
-def data_dir() -> Path:
-    """Folder of the bundled MJCF and calibration.
-
-    In a wheel the repository's ``xml/`` is installed as ``mjx_gait/xml/``; in a
-    source checkout (or an editable install) it is the ``xml/`` beside the package.
-    """
-    here = Path(__file__).resolve().parent
-    for cand in (here / "xml", here.parent / "xml"):
-        if (cand / "biped.xml").is_file():
-            return cand
-    raise FileNotFoundError(f"bundled biped.xml not found under {here}")
-
-
-def default_xml_path() -> str:
-    """Path of the bundled ``biped.xml`` (works installed editable or not)."""
-    return str(data_dir() / "biped.xml")
 
 
 class RobotInfo(NamedTuple):
@@ -103,7 +88,7 @@ def load_model(
       friction: floor sliding friction coefficient μ_1 (> 0), Eq. 12.
       restitution: floor restitution coefficient μ_2, in (0, 1) within the
         calibrated range (``floor.RESTITUTION_RANGE``), realized by a contact
-        damping calibrated in the engine (SPEC §5).
+        damping calibrated in the engine (docs/model.md).
       xml_path: another MJCF with the same joints, actuators and floor geom.
       timestep_s: override the physics timestep [s] (for the timestep study).
 

@@ -1,4 +1,4 @@
-"""The deterministic objective of the paper (SPEC §6, Eqs. 16–21 as corrected there).
+"""The deterministic objective of the paper (Eqs. 16–21 as corrected in docs/annealing.md).
 
 Pure functions of an ``Outcome`` (any batch shape).  A NaN anywhere in an
 outcome, or a failed rollout, can never look good: the objective is +inf for
@@ -20,7 +20,7 @@ GAMMA = 1.0  #: penalty coefficient γ (Eq. 16)
 
 
 class Constraints(NamedTuple):
-    """g_j ≤ 0 and h_1 = 0 mean satisfied (SPEC §6)."""
+    """g_j ≤ 0 and h_1 = 0 mean satisfied (docs/annealing.md)."""
 
     g1: jnp.ndarray  # |X_d| − 30 [mm]
     g2: jnp.ndarray  # |R_d| − 5 [deg]
@@ -29,7 +29,7 @@ class Constraints(NamedTuple):
 
 
 def constraints(out, n_steps: int = N_OUTPUT_STEPS) -> Constraints:
-    """Eqs. 18–21 with the inequalities of Eqs. 18–19 the right way round (SPEC §9.1)."""
+    """Eqs. 18–21, Eqs. 18–19 the right way round (docs/deviations.md, item 1)."""
     return Constraints(
         g1=jnp.abs(out.x_d) - X_LIMIT_MM,
         g2=jnp.abs(out.r_d) - R_LIMIT_DEG,
@@ -62,9 +62,9 @@ def feasible(out, n_steps: int = N_OUTPUT_STEPS):
     return ok & _finite(out)
 
 
-# ------------------------------------------------------------------ robust (SPEC §7)
+# ------------------------------------------------------------------ robust (docs/robust.md)
 
-K_SIGMA = 3.0  #: constraint margin in standard deviations (3σ, SPEC §7)
+K_SIGMA = 3.0  #: constraint margin in standard deviations (3σ, docs/robust.md)
 
 
 class RobustWeights(NamedTuple):
@@ -73,7 +73,7 @@ class RobustWeights(NamedTuple):
     f = (w_mu/s_mu) μ_Yd + variance_sign · (w_var/s_var) σ²_Yd is maximised
     (F = −f + γP is minimised).  ``variance_sign = −1`` penalises the variance
     (robust design, our default); ``+1`` is the printed Eq. 28 (preset
-    ``paper-eq28``), which rewards it (SPEC §9.3).
+    ``paper-eq28``), which rewards it (docs/deviations.md, item 3).
     """
 
     w_mu: float = 1.0
@@ -92,7 +92,7 @@ ROBUST_PRESETS = {
 
 
 def robust_constraints(mean, std, n_s, n_steps: int = N_OUTPUT_STEPS, k: float = K_SIGMA):
-    """SPEC §7 with margins on the conservative side (deviation §9.2, §9.4):
+    """docs/robust.md, with margins on the conservative side (docs/deviations.md, items 2 and 4):
     g_1 = |μ_Xd| + kσ_Xd − 30, g_2 = |μ_Rd| + kσ_Rd − 5, g_3 = 200 − (μ_Zh − kσ_Zh),
     h_1 = 240 − N_s at the nominal floor.  ``mean``/``std`` have fields x_d, r_d, z_h."""
     return Constraints(
@@ -126,3 +126,33 @@ def robust_feasible(mean, std, n_s, n_steps: int = N_OUTPUT_STEPS, k: float = K_
     c = robust_constraints(mean, std, n_s, n_steps, k)
     ok = (c.g1 <= 0) & (c.g2 <= 0) & (c.g3 <= 0) & (c.h1 == 0)
     return ok & _finite(mean) & _finite(std)
+
+
+def deterministic_objective(evaluate, env=(0.1, 0.1), gamma: float = GAMMA):
+    """The host-side objective of ``search.run`` for the deterministic stage:
+    F = −Y_d + γP (Eq. 16) of designs (N, 4, 5) on one floor ``env`` (friction,
+    restitution), through the batched evaluator ``evaluate``.
+
+    Returns ``f(designs) -> search.Evaluation`` recording Y_d, X_d, Z_h [mm],
+    R_d [deg] and N_s of every design.
+    """
+    import jax
+    import numpy as np
+
+    from mjx_gait.search import Evaluation
+
+    n = evaluate.n_output_steps
+
+    @jax.jit
+    def score(out):
+        return objective(out, gamma, n), feasible(out, n)
+
+    env = np.asarray(env, float)
+
+    def f(designs):
+        out = evaluate(np.asarray(designs), env)
+        value, ok = score(out)
+        fields = {k: np.asarray(getattr(out, k)) for k in ("y_d", "x_d", "r_d", "z_h", "n_s")}
+        return Evaluation(np.asarray(value), np.asarray(ok), fields)
+
+    return f

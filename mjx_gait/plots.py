@@ -376,23 +376,6 @@ def write_figures(
     return written, errors
 
 
-def write_figures_cli(doc: Mapping, out_dir: str, prog: str, **kw) -> list:
-    """``write_figures`` for the CLIs: prints one line on success and one line per
-    failure (to stderr); never raises (results files are already written)."""
-    import sys
-
-    try:
-        written, errors = write_figures(doc, out_dir, **kw)
-    except Exception as exc:  # noqa: BLE001
-        written, errors = [], [f"{type(exc).__name__}: {exc}"]
-    for e in errors:
-        print(f"{prog}: warning: figure not written: {e}", file=sys.stderr)
-    if written:
-        names = ", ".join(os.path.basename(p) for p in written)
-        print(f"wrote {len(written)} figures in {out_dir}: {names}")
-    return written
-
-
 # ------------------------------------------------- studies (notebooks 01, 04)
 
 FIELDS = {**{k: f"{LABELS[k]} [{UNITS[k]}]" for k in UNITS}, "n_s": "N_s [0.02 s steps]",

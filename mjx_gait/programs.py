@@ -11,7 +11,7 @@ persistent cache then answers.
 
 The key is a SHA-256 over everything that decides the program: this package's
 source files and its data files (the MJCF and the restitution calibration
-table, wherever ``model.data_dir`` finds them), the versions of jax, jaxlib,
+table, wherever ``data.data_dir`` finds them), the versions of jax, jaxlib,
 mujoco and mujoco-mjx, the model's bytes (``mj_saveModel``), the evaluator's settings
 (dtype, horizon, trajectory, chunk, solver tangents, parameters), the devices,
 the arguments' shapes, dtypes and shardings, and whether ``jax_enable_x64`` is
@@ -38,11 +38,14 @@ import os
 import tempfile
 from pathlib import Path
 
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
 import jax
 import mujoco
 import numpy as np
 
-from mjx_gait import model
+from mjx_gait import data as data_lib
 
 SUBDIR = "mjx_gait-programs"
 ENV_SWITCH = "MJX_GAIT_STORE_PROGRAMS"  #: "0" = never store or load traced programs
@@ -67,7 +70,7 @@ DATA_SUFFIXES = (".xml", ".json")  #: data files (MJCF, calibration tables) in t
 def source_fingerprint() -> str:
     """Hash of this package's code and data and of the libraries it traces through.
 
-    Data: every .xml and .json file of ``model.data_dir()`` (the bundled MJCF and
+    Data: every .xml and .json file of ``data_lib.data_dir()`` (the bundled MJCF and
     the restitution calibration table that ``floor.solref`` bakes into programs),
     which in a source checkout is the ``xml/`` beside the package, not inside it."""
     h = hashlib.sha256()
@@ -75,7 +78,7 @@ def source_fingerprint() -> str:
         h.update(str(p.relative_to(_PACKAGE_DIR)).encode())
         h.update(p.read_bytes())
     try:
-        data = model.data_dir().resolve()
+        data = data_lib.data_dir().resolve()
     except FileNotFoundError:
         h.update(b"data=none")
     else:

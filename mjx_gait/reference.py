@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import math
 
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
 import mujoco
 import numpy as np
 
@@ -62,7 +65,7 @@ def simulate_reference(
     n_sub = info.n_substeps
     if ctrl is None:
         duration = n_output_steps * 0.02
-        ctrl = np.asarray(joint_targets(np.asarray(design, float), info.timestep_s, duration))
+        ctrl = joint_targets(np.asarray(design, float), info.timestep_s, duration)  # float64
     ctrl = np.asarray(ctrl, dtype=float)
     if ctrl.shape != (n_output_steps * n_sub, m.nu):
         raise ValueError(f"ctrl must be ({n_output_steps * n_sub}, {m.nu}), got {ctrl.shape}")

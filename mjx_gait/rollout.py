@@ -1,4 +1,4 @@
-"""One 4.8 s walk of one design on one floor, in MJX (SPEC §4).
+"""One 4.8 s walk of one design on one floor, in MJX (docs/model.md).
 
 ``make_rollout`` returns a pure function ``rollout(design, env) -> Outcome``
 that the evaluator vmaps, shards and (later) differentiates with
@@ -21,6 +21,9 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -39,7 +42,7 @@ SOLVER_TANGENTS = ("implicit", "unrolled")  #: ``make_rollout(solver_tangents=)`
 
 
 class Outcome(NamedTuple):
-    """Outputs of a rollout (SPEC §4).  Leaves are shaped like the batch.
+    """Outputs of a rollout (docs/model.md).  Leaves are shaped like the batch.
 
     Fields:
       y_d: forward displacement of the hip centre [mm] (+Y, the walking distance).
@@ -61,7 +64,7 @@ class Outcome(NamedTuple):
 def put_model(m: mujoco.MjModel, dtype=jnp.float32) -> mjx.Model:
     """``mjx.put_model`` with the JAX backend (autodiff) and floats cast to ``dtype``."""
     mx = mjx.put_model(m, impl="jax", device=_local_device())
-    return _cast(mx, dtype)
+    return cast_floats(mx, dtype)
 
 
 def _local_device():
@@ -70,7 +73,9 @@ def _local_device():
     return None if jax.process_count() == 1 else jax.local_devices()[0]
 
 
-def _cast(tree, dtype):
+def cast_floats(tree, dtype):
+    """Every floating-point array leaf of ``tree`` as ``dtype`` (MJX model or data)."""
+
     def f(x):
         if isinstance(x, jax.Array | np.ndarray) and jnp.issubdtype(x.dtype, jnp.floating):
             return jnp.asarray(x, dtype)
@@ -92,7 +97,7 @@ def _set_restitution(mx, floor_pairs, restitution):
 
 class Parameter(NamedTuple):
     """An uncertain model parameter: one entry of the vector ``u`` (the "env") that
-    every rollout takes and that ``jax.jacfwd`` differentiates (SPEC §5, §7).
+    every rollout takes and that ``jax.jacfwd`` differentiates (docs/model.md, docs/robust.md).
 
     Fields:
       name: identifier (used in results and error messages).
@@ -133,7 +138,7 @@ FRICTION = Parameter(
     "friction", "1", 0.1, lambda mx, info, v: _set_friction(mx, info.floor_pairs, v),
     _check_positive("friction"),
 )  # fmt: skip
-"""μ_1: sliding friction coefficient of the floor contacts (SPEC §5)."""
+"""μ_1: sliding friction coefficient of the floor contacts (docs/model.md)."""
 
 RESTITUTION = Parameter(
     "restitution", "1", 0.1, lambda mx, info, v: _set_restitution(mx, info.floor_pairs, v),
@@ -233,7 +238,7 @@ def make_rollout(
         )
     implicit = solver_tangents == "implicit"
     mx0 = put_model(m, dtype)
-    d0 = _cast(mjx.make_data(mx0, impl="jax", device=_local_device()), dtype)
+    d0 = cast_floats(mjx.make_data(mx0, impl="jax", device=_local_device()), dtype)
     n_sub = info.n_substeps
     duration = n_output_steps * OUTPUT_DT_S
     cos_tilt = math.cos(math.radians(FALL_TILT_DEG))
@@ -250,7 +255,7 @@ def make_rollout(
 
         def substep(d, u):
             # the cast keeps a float32 rollout float32 when jax_enable_x64 is on
-            return _cast(mjx.step(mx, d.replace(ctrl=u)), dtype), None
+            return cast_floats(mjx.step(mx, d.replace(ctrl=u)), dtype), None
 
         def output_step(carry, u_block):
             d, alive, n_s, yaw_prev, yaw_acc = carry

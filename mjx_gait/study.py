@@ -28,7 +28,7 @@ class Grid(NamedTuple):
     Fields:
       axes: parameter name -> (n_i,) values, in grid-axis order.
       outcome: ``Outcome`` with leaves (B, n_1[, n_2]) (numpy).
-      feasible: (B, n_1[, n_2]) bool, every deterministic constraint met (SPEC §6).
+      feasible: (B, n_1[, n_2]) bool, every deterministic constraint met (docs/annealing.md).
       units: parameter name -> unit.
     """
 

@@ -3,6 +3,15 @@
 ``runtime.configure`` runs here, before any test touches JAX, so the backend
 starts with 2 host devices (the 1-vs-2-device tests need them) and compiled
 programs are cached in ``.jax_cache/`` at the repository root (git-ignored).
+
+float32 is the setting of every test, as of the commands; float64
+(``jax_enable_x64``) is on only inside a test marked ``@pytest.mark.x64`` and
+inside the fixtures that build or call float64 evaluators.  A test that leaves
+it switched on fails.
+
+The suite runs on 2 pytest-xdist workers (``-n 2 --dist loadgroup``, pyproject):
+each worker compiles the evaluators its tests use, once (session fixtures; the
+program store and the compilation cache are shared on disk).
 """
 
 import os
@@ -24,8 +33,6 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import mjx_gait as mg  # noqa: E402
-
-jax.config.update("jax_enable_x64", True)  # float64 evaluators next to float32 ones
 
 STAND_SWAY = np.zeros((4, 5))
 STAND_SWAY[0, 2] = 7.5  # sway only: c_1 = 7.5 (its bounds are 5..10), every other entry 0
@@ -62,16 +69,30 @@ def ev32():
     return mg.make_evaluator()
 
 
+@pytest.fixture(autouse=True)
+def _float64_only_where_marked(request):
+    """``@pytest.mark.x64``: float64 on for the test; elsewhere it must stay off."""
+    if request.node.get_closest_marker("x64") is not None:
+        with jax.enable_x64(True):
+            yield
+        return
+    assert not jax.config.jax_enable_x64, "float64 was left on before this test"
+    yield
+    assert not jax.config.jax_enable_x64, "this test switched float64 on for the process"
+
+
 @pytest.fixture(scope="session")
 def ev64():
-    """Float64 evaluator, full 4.8 s, over all devices."""
-    return mg.make_evaluator(dtype=jnp.float64)
+    """Float64 evaluator, full 4.8 s, over all devices (call it under x64)."""
+    with jax.enable_x64(True):
+        return mg.make_evaluator(dtype=jnp.float64)
 
 
 @pytest.fixture(scope="session")
 def ev64_short():
-    """Float64 evaluator over 1.2 s (60 steps) for tests about logic."""
-    return mg.make_evaluator(dtype=jnp.float64, n_output_steps=60)
+    """Float64 evaluator over 1.2 s (60 steps) for tests about logic (call it under x64)."""
+    with jax.enable_x64(True):
+        return mg.make_evaluator(dtype=jnp.float64, n_output_steps=60)
 
 
 # ``python -m mjx_gait.robust`` with a tiny budget: shared by the CLI and reliability tests

@@ -191,7 +191,7 @@ def test_penalties_hand_computed():
 
 def _toy_objective(designs):
     """Stand-in for the robot: 'walks' Y_d = 100 − 100·quadratic, feasible when close."""
-    from mjx_gait.sa import Evaluation
+    from mjx_gait.search import Evaluation
 
     q = np.asarray(shifted_quadratic(jnp.asarray(designs)))
     y = 100.0 - 100.0 * q
@@ -202,10 +202,10 @@ def _toy_objective(designs):
 
 @pytest.mark.parametrize("method", ["sa", "pt"])
 def test_driver_history_and_best(method):
-    from mjx_gait import sa
+    from mjx_gait import search
 
     cfg = {"t_start": 5.0, "t_end": 0.01, "step_start": 0.2, "step_end": 0.01, "replicas": 4}
-    r = sa.run(_toy_objective, mg.PRESETS["paper-initial"], method=method, iterations=150,
+    r = search.run(_toy_objective, mg.PRESETS["paper-initial"], method=method, iterations=150,
                seed=3, config=cfg, progress=False)  # fmt: skip
     h = r["history"]
     assert r["best"]["feasible"] and len(h) >= 2
@@ -215,6 +215,6 @@ def test_driver_history_and_best(method):
     assert all(b > a for a, b in zip(ys, ys[1:], strict=False))  # each row a new best
     assert r["best"]["outcome"]["y_d"] == pytest.approx(ys[-1])
     assert r["rollouts"] == 1 + 150 * (4 if method == "pt" else 1)
-    again = sa.run(_toy_objective, mg.PRESETS["paper-initial"], method=method, iterations=150,
+    again = search.run(_toy_objective, mg.PRESETS["paper-initial"], method=method, iterations=150,
                    seed=3, config=cfg, progress=False)  # fmt: skip
     assert again == r  # same seed, same everything

@@ -27,8 +27,11 @@ def _env(n_devices: int) -> dict:
 @pytest.fixture(scope="module")
 def reference(ev64_short):
     """The 8 designs on this process's 2 devices (float64, 60 steps)."""
+    import jax
+
     assert ev64_short.n_output_steps == device_child.N_STEPS
-    return device_child.outcome_json(ev64_short(device_child.designs(), [0.1, 0.1]))
+    with jax.enable_x64(True):
+        return device_child.outcome_json(ev64_short(device_child.designs(), [0.1, 0.1]))
 
 
 def _assert_same(got: dict, ref: dict, what: str):

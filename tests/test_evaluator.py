@@ -33,8 +33,9 @@ AGREE = {
 @pytest.fixture(scope="module")
 def mjx_full64(ev64):
     designs = np.stack(list(AGREE.values()))
-    out = ev64(designs, [0.1, 0.1])
-    return jax.tree_util.tree_map(np.asarray, out)
+    with jax.enable_x64(True):
+        out = ev64(designs, [0.1, 0.1])
+        return jax.tree_util.tree_map(np.asarray, out)
 
 
 @pytest.mark.slow
@@ -63,6 +64,7 @@ def test_float32_is_default_and_close_to_float64(ev32, mjx_full64):
     np.testing.assert_allclose(np.asarray(out.y_d), mjx_full64.y_d[:3], atol=2.0)
 
 
+@pytest.mark.x64
 def test_batched_equals_unbatched(ev64_short):
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), mg.PRESETS["paper-sa483"]])
     env = np.array([[0.1, 0.1], [0.2, 0.3], [0.15, 0.05]])
@@ -78,6 +80,7 @@ def test_batched_equals_unbatched(ev64_short):
         assert int(one.n_s[0]) == int(batch.n_s[i])
 
 
+@pytest.mark.x64
 def test_one_device_equals_two(ev64_short, devices):
     one = mg.make_evaluator(dtype=jnp.float64, n_output_steps=60, devices=devices[:1])
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), blend(WALKER, 0.25)])  # odd B: padding
@@ -89,6 +92,7 @@ def test_one_device_equals_two(ev64_short, devices):
             np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=SAME_TOL)
 
 
+@pytest.mark.x64
 def test_env_shapes_and_common_perturbations(ev64_short):
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
     floors = np.array([[0.1, 0.1], [0.12, 0.2], [0.08, 0.3]])
@@ -102,6 +106,7 @@ def test_env_shapes_and_common_perturbations(ev64_short):
     assert abs(float(grid.y_d[1, 0]) - float(grid.y_d[1, 1])) > 1e-3
 
 
+@pytest.mark.x64
 def test_evaluator_composes_under_jit(ev64_short):
     """Inside a user's jit (on tracers) it skips the host-side checks, same numbers."""
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), blend(WALKER, 0.25)])
@@ -134,14 +139,16 @@ def test_trajectory_output():
         (np.zeros((1, 4, 5)), [np.inf, 0.1], "friction"),
     ],
 )
+@pytest.mark.x64
 def test_bad_input_raises_value_error(ev64_short, designs, env, match):
     with pytest.raises(ValueError, match=match):
         ev64_short(designs, env)
 
 
+@pytest.mark.x64
 def test_compiled_once_per_shape(ev64_short):
     designs = np.stack([STAND_SWAY, STAND_SWAY])
     ev64_short(designs, [0.1, 0.1])
     before = ev64_short.map._cache_size()
-    ev64_short(designs + 0.1, [0.11, 0.12])
+    ev64_short(designs + 0.1 * mg.FREE, [0.11, 0.12])  # other values, the same shape
     assert ev64_short.map._cache_size() == before

@@ -13,6 +13,7 @@ from conftest import ROOT, WALKER, blend
 import mjx_gait as mg
 from mjx_gait import export as ex
 from mjx_gait import gait
+from mjx_gait.cli import export as export_cli
 from mjx_gait.model import robot_info
 
 PROG = "python -m mjx_gait.export: error: "
@@ -43,7 +44,7 @@ def _designs(n=40, seed=0):
 
 def _main(capsys, *args):
     try:
-        rc = ex.main([str(a) for a in args])
+        rc = export_cli.main([str(a) for a in args])
     except SystemExit as exc:  # argparse's own errors
         rc = exc.code
     cap = capsys.readouterr()
@@ -51,13 +52,6 @@ def _main(capsys, *args):
 
 
 # --------------------------------------------------------------- the table and the rule
-
-
-def test_numpy_key_poses_equal_gait_key_poses_bit_for_bit():
-    for d in _designs():
-        ref = np.asarray(gait.key_poses(d))
-        assert ref.dtype == np.float64
-        np.testing.assert_array_equal(ex.key_poses_np(d), ref)
 
 
 def test_keyframes_are_the_rounded_key_poses():
@@ -70,6 +64,7 @@ def test_keyframes_are_the_rounded_key_poses():
     assert not np.any(np.signbit(poses) & (poses == 0))  # no "-0.0" in the files
 
 
+@pytest.mark.x64  # the rule's claim: equal to joint_targets in float64, bit for bit
 @pytest.mark.parametrize("timestep_s,duration_s", [(0.001, 4.8), (0.002, 4.8), (0.0005, 1.2)])
 def test_keyframe_ctrl_equals_joint_targets(timestep_s, duration_s):
     for d in _designs(20, seed=1):
@@ -191,6 +186,9 @@ def test_cli_writes_by_suffix_or_format(tmp_path, capsys):
 def test_cli_bad_input_one_line_exit_2(tmp_path, capsys):
     nan_design = tmp_path / "nan.json"
     nan_design.write_text(json.dumps({"design": [[float("nan")] * 5] * 4}))
+    fixed = mg.PRESETS["mjx-ro0"].tolist()
+    fixed[0][1] = 0.5  # b_1 must be 0 (Eq. 22), also where bounds are not checked
+    (tmp_path / "b1.json").write_text(json.dumps(fixed))
     out = tmp_path / "k.csv"
     cases = [
         (["--design", "no-such-preset", "--out", out], "unknown preset or missing file"),
@@ -202,6 +200,8 @@ def test_cli_bad_input_one_line_exit_2(tmp_path, capsys):
         (["--design", "mjx-ro0", "--out", tmp_path], "cannot tell the format"),
         (["--design", "mjx-ro0", "--out", tmp_path, "--format", "csv"], "it is a folder"),
         (["--out", out], "required"),
+        (["--design", "mjx-ro0", "--out", nan_design / "k.csv"], "is a file, not a folder"),
+        (["--design", tmp_path / "b1.json", "--out", out], "b_1 = 0.5 deg must be 0 (Eq. 22"),
     ]
     for args, match in cases:
         rc, stdout, err = _main(capsys, *args)
@@ -229,8 +229,9 @@ def test_cli_as_module_subprocess(tmp_path):
 
 @pytest.fixture(scope="module")
 def mjx_replay(ev64):
-    out = ev64(np.stack(list(REPLAY.values())), [0.1, 0.1])
-    return jax.tree_util.tree_map(np.asarray, out)
+    with jax.enable_x64(True):
+        out = ev64(np.stack(list(REPLAY.values())), [0.1, 0.1])
+        return jax.tree_util.tree_map(np.asarray, out)
 
 
 @pytest.mark.slow

@@ -101,11 +101,12 @@ def test_results_imports_neither_jax_mujoco_export_nor_the_package_face(monkeypa
 
 
 def test_source_fingerprint_hashes_the_data_folder(tmp_path, monkeypatch):
-    from mjx_gait import floor, model, programs
+    from mjx_gait import data as data_lib
+    from mjx_gait import floor, programs
 
     data = tmp_path / "xml"
-    shutil.copytree(model.data_dir(), data)
-    monkeypatch.setattr(model, "data_dir", lambda: data)
+    shutil.copytree(data_lib.data_dir(), data)
+    monkeypatch.setattr(data_lib, "data_dir", lambda: data)
 
     def fingerprint():
         programs.source_fingerprint.cache_clear()

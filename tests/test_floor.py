@@ -25,7 +25,7 @@ def test_drop_mjx():
 
 
 def test_closed_form_damping_would_be_wrong():
-    """SPEC §5: the spring-damper formula misses in MuJoCo; our calibrated map does not."""
+    """docs/model.md: the spring-damper formula misses in MuJoCo; our calibrated map does not."""
     k = floor.FLOOR_STIFFNESS
     e = 0.1
     zeta = -np.log(e) / np.sqrt(np.pi**2 + np.log(e) ** 2)
@@ -50,6 +50,7 @@ def test_slide_mjx():
     np.testing.assert_allclose(acc[2:], want[2:], rtol=SLIDE_ACC_RTOL)
 
 
+@pytest.mark.x64
 def test_damping_map_monotone_and_differentiable():
     lo, hi = floor.restitution_range()
     e = jnp.linspace(lo, hi, 400)
@@ -67,6 +68,7 @@ def test_damping_map_monotone_and_differentiable():
     np.testing.assert_allclose(floor.damping(np.asarray(e)), np.asarray(b), rtol=1e-6)
 
 
+@pytest.mark.x64
 def test_floor_parameters_are_traced_in_mjx():
     """jax.jacfwd sees friction and restitution through the MJX model (short drop)."""
     m = mg.load_model()

@@ -1,4 +1,4 @@
-"""The gait-to-servo schedule against SPEC §2–3, written out control point by control point."""
+"""The gait-to-servo schedule (docs/model.md, Eqs. 1–11), written out point by point."""
 
 import math
 
@@ -22,7 +22,7 @@ def gf(design, i, t):
 
 
 def schedule_by_hand(design):
-    """Eqs. 3–11 and SPEC §3 for the 17 control points, one branch per case."""
+    """Eqs. 3–11 and docs/model.md for the 17 control points, one branch per case."""
     rows = []
     for k in range(17):
         t = 0.3 * k

@@ -65,7 +65,7 @@ def test_only_feet_and_torso_touch_the_floor():
 
 
 def test_sign_conventions_lift_pose_keeps_sole_level():
-    """hip 30° / knee 60° / ankle 30° lifts the foot with the sole level (SPEC §3)."""
+    """hip 30° / knee 60° / ankle 30° lifts the foot with the sole level (docs/model.md)."""
     m = mg.load_model()
     d = mujoco.MjData(m)
     for name, deg in (("l_hip_pitch", 30), ("l_knee", 60), ("l_ankle_pitch", 30)):

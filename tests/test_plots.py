@@ -7,7 +7,7 @@ import pytest
 from matplotlib.figure import Figure
 
 import mjx_gait as mg
-from mjx_gait import plots
+from mjx_gait import cli, plots
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -92,7 +92,7 @@ def test_write_figures_robust_and_sa(tmp_path):
 def test_one_failing_figure_keeps_the_others(tmp_path, capsys):
     doc = robust_doc()
     doc["validation"] = {"samples": 4, "designs": {"x": {"outputs": {}}}}  # broken section
-    written = plots.write_figures_cli(doc, str(tmp_path), "prog", com_figure_=False)
+    written = cli.report_figures(doc, str(tmp_path), "prog", com_figure_=False)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("prog: warning: figure not written: fosm_vs_mc")
     assert len(written) == len(plots.FIGURE_FILES) - 2  # no fig05 (no COM), no fosm_vs_mc

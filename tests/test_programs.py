@@ -47,6 +47,7 @@ def test_a_second_evaluator_loads_the_stored_program_and_gives_the_same_numbers(
     assert ev1.map.traced == 1 and len(list(store.glob("*.jaxexport"))) == 1
 
 
+@pytest.mark.x64
 def test_the_key_sees_every_setting_and_unknown_code_is_never_stored(store):
     base = mg.make_evaluator(n_output_steps=3)
     keys = {base._program_key}

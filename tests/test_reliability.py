@@ -14,7 +14,7 @@ from conftest import ROBUST_TINY, run_module
 
 import mjx_gait as mg
 from mjx_gait import checkpoint as ckpt
-from mjx_gait import objective, sa
+from mjx_gait import objective, search
 from mjx_gait import results as res
 from mjx_gait._mjx import mjx
 from mjx_gait.rollout import FLOOR, Parameter, put_model
@@ -49,28 +49,45 @@ def _wait_for_checkpoint(folder, proc, stage=None, min_iteration=1, timeout=600)
     raise AssertionError("no checkpoint appeared")
 
 
-@pytest.mark.slow
-def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_path):
-    a, b = tmp_path / "a", tmp_path / "b"
-    straight = run_module("mjx_gait.sa", *SA_ARGS, "--out", str(a))
-    assert straight.returncode == 0, straight.stderr
-    proc = _start("mjx_gait.sa", *SA_ARGS, "--out", str(b))
-    meta = _wait_for_checkpoint(b, proc, min_iteration=4)
+def _kill_after_checkpoint(folder):
+    proc = _start("mjx_gait.sa", *SA_ARGS, "--out", str(folder))
+    meta = _wait_for_checkpoint(folder, proc, min_iteration=4)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert proc.returncode == -signal.SIGKILL
-    assert not (b / "results.json").exists()
+    assert not (folder / "results.json").exists()
     assert meta["snapshot"]["iteration"] < 12
-    # a different config is refused, naming the difference
+    return meta
+
+
+@pytest.mark.slow
+def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_path):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    straight = run_module("mjx_gait.sa", *SA_ARGS, "--out", str(a))
+    assert straight.returncode == 0, straight.stderr
+    _kill_after_checkpoint(b)
+    _kill_after_checkpoint(c)
+    # a different option is refused, naming the difference (given explicitly or not)
     other = run_module("mjx_gait.sa", *SA_ARGS, "--seed", "5", "--resume", str(b))
     assert other.returncode == 2 and "seed: 4 -> 5" in other.stderr, other.stderr
+    other = run_module("mjx_gait.sa", "--iterations", "13", "--resume", str(b))
+    assert other.returncode == 2 and "iterations: 12 -> 13" in other.stderr, other.stderr
+    # the long form: every option again, the same
     resumed = run_module("mjx_gait.sa", *SA_ARGS, "--resume", str(b))
     assert resumed.returncode == 0, resumed.stderr
-    # determinism: two processes, one of them killed and resumed, write the same bytes
-    assert (a / "results.json").read_bytes() == (b / "results.json").read_bytes()
-    assert not (b / ckpt.FILENAME).exists()
-    run = json.loads((b / "run.json").read_text())
-    assert run["resumed_from_iteration"] >= 4
+    # the short form: the folder alone; the options come from the checkpoint
+    resumed_short = run_module("mjx_gait.sa", "--resume", str(c))
+    assert resumed_short.returncode == 0, resumed_short.stderr
+    # determinism: three processes, two of them killed and resumed, write the same bytes
+    for folder in (b, c):
+        assert (a / "results.json").read_bytes() == (folder / "results.json").read_bytes()
+        assert not (folder / ckpt.FILENAME).exists()
+        run = json.loads((folder / "run.json").read_text())
+        assert run["resumed_from_iteration"] >= 4
+        assert (run["devices"], run["chunk"]) == (2, 16)
+    # a finished run has nothing to resume, and says so
+    done = run_module("mjx_gait.sa", "--resume", str(c))
+    assert done.returncode == 2 and "this run finished" in done.stderr, done.stderr
 
 
 @pytest.mark.slow
@@ -82,7 +99,9 @@ def test_ctrl_c_in_the_robust_stage_checkpoints_and_resumes_exactly(tmp_path, ro
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=600)
     assert proc.returncode == 130, err
-    assert "--resume" in err.strip().splitlines()[-1] and "Traceback" not in err
+    last = err.strip().splitlines()[-1]
+    assert last.endswith(f"Continue with: python -m mjx_gait.robust --resume {tmp_path}"), err
+    assert "Traceback" not in err
     meta, _ = ckpt.load(str(tmp_path / ckpt.FILENAME))
     assert meta["stage"] == "robust" and meta["deterministic"]["best"]["feasible"]
     resumed = run_module("mjx_gait.robust", *ROBUST_TINY, "--resume", str(tmp_path))
@@ -142,15 +161,20 @@ def _bad_inputs(tmp):
         ("robust", ["--sigma", "0.01"], "expected two numbers"),
         ("robust", ["--weights", "paper"], "invalid choice"),
         ("robust", ["--start", "nope"], "unknown preset"),
-        ("robust", ["--sigma=-0.01,0.01"], "--sigma must be >= 0"),
+        ("robust", ["--sigma=-0.01,0.01"], "argument --sigma: must be >= 0"),
         ("robust", ["--restitution", "1"], "restitution must be finite and in (0, 1)"),
+        ("robust", ["--sigma", "-0.01,0.01"], "argument --sigma: must be >= 0"),
+        ("robust", ["--sigma", "0.01,nan"], "argument --sigma: must be finite"),
+        ("sa", ["--friction", "nan"], "argument --friction: must be finite"),
+        ("sa", ["--seed", "-3", "--iterations", "-1"], "argument --iterations: must be > 0"),
     ]
 
 
 def _main_in_process(module, args, capsys, monkeypatch):
     """``module.main(args)`` here (no new process, no JAX import: milliseconds);
     a bad input must stop before the run configures JAX."""
-    from mjx_gait import robust, runtime
+    from mjx_gait import runtime
+    from mjx_gait.cli import robust, sa
 
     def past_validation(*a, **k):
         raise AssertionError(f"{module} {args}: got past input validation")
@@ -219,7 +243,7 @@ def test_a_diverging_rollout_ends_where_the_state_turns_nonfinite():
 def _nan_objective(designs):
     d = np.asarray(designs)
     value = np.where(d[:, 1, 0] > 3.0, np.nan, -d[:, 1, 0])  # NaN beyond a_2 = 3
-    return sa.Evaluation(value, np.ones(len(d), bool), {
+    return search.Evaluation(value, np.ones(len(d), bool), {
         "y_d": np.where(np.isnan(value), np.nan, -value), "x_d": np.zeros(len(d)),
         "r_d": np.zeros(len(d)), "z_h": np.full(len(d), 215.0), "n_s": np.full(len(d), 240),
     })  # fmt: skip
@@ -233,7 +257,7 @@ def test_nan_never_reaches_optimizer_state_or_results(method, tmp_path):
     def keep(snap):
         seen.append(snap)
 
-    out = sa.run(_nan_objective, start, method=method, iterations=30, seed=0, progress=False,
+    out = search.run(_nan_objective, start, method=method, iterations=30, seed=0, progress=False,
                  checkpoint=keep, checkpoint_every=1, config={"replicas": 4})  # fmt: skip
     for snap in seen:
         for v in snap["state"].values():
@@ -296,7 +320,7 @@ def test_results_are_validated_on_load(tmp_path):
 def _smooth_objective(designs):
     d = np.asarray(designs)
     value = np.sum((d - 1.0) ** 2, axis=(1, 2))
-    return sa.Evaluation(value, value < 400.0, {
+    return search.Evaluation(value, value < 400.0, {
         "y_d": -value, "x_d": np.zeros(len(d)), "r_d": np.zeros(len(d)),
         "z_h": np.full(len(d), 215.0), "n_s": np.full(len(d), 240),
     })  # fmt: skip
@@ -306,10 +330,28 @@ def _smooth_objective(designs):
 def test_resuming_a_snapshot_equals_the_uninterrupted_run(method):
     kw = dict(method=method, iterations=40, seed=2, progress=False, config={"replicas": 4})
     snaps = {}
-    straight = sa.run(_smooth_objective, mg.PRESETS["paper-initial"], **kw,
+    straight = search.run(_smooth_objective, mg.PRESETS["paper-initial"], **kw,
                       checkpoint=lambda s: snaps.setdefault(s["iteration"], s),
                       checkpoint_every=10)  # fmt: skip
     assert sorted(snaps) == [10, 20, 30, 40]
-    resumed = sa.run(_smooth_objective, mg.PRESETS["paper-initial"], **kw, resume=snaps[20])
+    resumed = search.run(_smooth_objective, mg.PRESETS["paper-initial"], **kw, resume=snaps[20])
     assert json.dumps(resumed) == json.dumps(straight)
     assert straight["history"], "the toy run finds feasible designs"
+
+
+def test_a_resume_on_another_evaluator_layout_is_refused():
+    """float32 outputs depend on the compiled layout (device count, chunk): a resumed
+    run must keep the layout its checkpoint was written with."""
+    from types import SimpleNamespace
+
+    from mjx_gait import cli
+
+    now = SimpleNamespace(n_devices=2, chunk=16)
+    assert cli.check_layout(None, now) == {"devices": 2, "chunk": 16}  # a new run
+    assert cli.check_layout({"layout": {"devices": 2, "chunk": 16}}, now) == {
+        "devices": 2, "chunk": 16,
+    }  # fmt: skip
+    with pytest.raises(ValueError, match=r"devices: 4 -> 2"):
+        cli.check_layout({"layout": {"devices": 4, "chunk": 16}}, now)
+    with pytest.raises(ValueError, match=r"chunk: None -> 16"):
+        cli.check_layout({"layout": {"devices": 2, "chunk": None}}, now)

@@ -69,8 +69,14 @@ def test_pipeline_leaves_the_figures(tiny_run):
 def test_robust_results_design_reads_back(tiny_run):
     out, _ = tiny_run
     doc = json.loads((out / "results.json").read_text())
-    d = res.read_design(str(out / "results.json"))
-    np.testing.assert_allclose(d, doc["robust"]["best"]["design"])
+    d, source = res.read_design_from(str(out / "results.json"))
+    rob = doc["robust"]["best"]
+    if rob["feasible"]:  # the robust best only where it is feasible, else the deterministic
+        np.testing.assert_allclose(d, rob["design"])
+        assert "robust best" in source
+    else:
+        np.testing.assert_allclose(d, doc["deterministic"]["best"]["design"])
+        assert "deterministic best" in source
 
 
 def test_robust_stage_skipped_when_no_feasible_design(tmp_path):

@@ -1,5 +1,6 @@
-"""FOSM (jax.jacfwd), finite differences and Monte Carlo; the robust objective (SPEC §7)."""
+"""FOSM (jax.jacfwd), finite differences and Monte Carlo; the robust objective (docs/robust.md)."""
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -29,9 +30,11 @@ def toy_rollout(design, u):
 
 @pytest.fixture(scope="module")
 def toy():
-    return mg.Evaluator.from_rollout(toy_rollout, params=TOY_PARAMS, dtype=jnp.float64)
+    with jax.enable_x64(True):
+        return mg.Evaluator.from_rollout(toy_rollout, params=TOY_PARAMS, dtype=jnp.float64)
 
 
+@pytest.mark.x64
 def test_fosm_equals_closed_form_on_linear_model(toy):
     designs = np.stack([np.zeros((4, 5)), np.ones((4, 5)) * 0.5])
     sigma = np.array([0.01, 0.03])
@@ -43,6 +46,7 @@ def test_fosm_equals_closed_form_on_linear_model(toy):
     np.testing.assert_allclose(f.mean.y_d, C[0] + A[0] @ [0.1, 0.2] + [0.0, 10.0], rtol=1e-12)
 
 
+@pytest.mark.x64
 def test_monte_carlo_converges_to_fosm_on_linear_model(toy):
     sigma = np.array([0.01, 0.03])
     exact = np.sqrt(((A * sigma) ** 2).sum(axis=1))
@@ -56,6 +60,7 @@ def test_monte_carlo_converges_to_fosm_on_linear_model(toy):
     assert mc.feasible_fraction[0] == 1.0  # y=... x=-5±, r=1±, z=210: every constraint met
 
 
+@pytest.mark.x64
 def test_monte_carlo_uses_common_samples_and_seed(toy):
     d = np.stack([np.zeros((4, 5)), np.ones((4, 5))])
     a = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=5, evaluator=toy)
@@ -82,6 +87,7 @@ def test_samples_outside_valid_range_are_redrawn():
         ({"mean": (0.1, 0.1, 0.1)}, "mean must have 2 entries"),
     ],
 )
+@pytest.mark.x64
 def test_bad_fosm_inputs_raise_value_error(ev64_short, kwargs, msg):
     with pytest.raises(ValueError, match=msg):
         unc.fosm(STAND_SWAY[None], evaluator=ev64_short, **kwargs)
@@ -94,9 +100,11 @@ def test_bad_fosm_inputs_raise_value_error(ev64_short, kwargs, msg):
 def fosm_short(ev64_short):
     """FOSM of two standing gaits and one that falls, in one call (one compile)."""
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), mg.PRESETS["paper-sa483"]])
-    return designs, unc.fosm(designs, evaluator=ev64_short)
+    with jax.enable_x64(True):
+        return designs, unc.fosm(designs, evaluator=ev64_short)
 
 
+@pytest.mark.x64
 def test_fosm_values_equal_the_evaluator_and_jacobians_are_nonzero(ev64_short, fosm_short):
     designs, f = fosm_short
     out = ev64_short(designs, [0.1, 0.1])
@@ -115,6 +123,7 @@ def test_fosm_of_a_fallen_design_is_infinite_not_nan(fosm_short):
         assert not np.isnan(getattr(f.jacobian, k)[2]).any()
 
 
+@pytest.mark.x64
 def test_a_further_parameter_leaves_the_floor_sensitivities_unchanged(ev64_short):
     ev3 = mg.make_evaluator(
         dtype=jnp.float64, n_output_steps=ev64_short.n_output_steps, params=FLOOR + (SERVO_GAIN,)
@@ -173,6 +182,7 @@ def test_robust_objective_of_infinite_sigma_is_infinite():
 FD_REL, FD_ABS = 1e-3, 1e-3  # the issue's criterion: relative 1e-3, or absolute 1e-3 [mm|deg]
 
 
+@pytest.mark.x64
 def test_implicit_solver_tangents_equal_the_unrolled_ones_and_values_are_unchanged():
     """The implicit-function-theorem tangents of the contact solver (the default)
     against forward mode through every solver iteration, float64, 0.3 s of a
@@ -210,6 +220,7 @@ def test_implicit_solver_tangents_equal_the_unrolled_ones_and_values_are_unchang
 
 
 @pytest.mark.slow
+@pytest.mark.x64
 def test_jacfwd_equals_central_differences_over_full_rollout(ev64):
     """float64, default model, 240 steps, two gaits that stay up; steps (1e-6, 1e-5)."""
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])

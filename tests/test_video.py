@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import mjx_gait as mg
-from mjx_gait import video
+from mjx_gait import cli, video
 
 SHORT = dict(duration_s=0.2, fps=25, width=64, height=48)  # 11 steps -> 6 frames
 
@@ -72,6 +72,6 @@ def test_render_cli_skips_in_one_line(capsys, monkeypatch, tmp_path):
         raise video.RenderUnavailable("no OpenGL for offscreen rendering: test")
 
     monkeypatch.setattr(video, "make_renderer", unavailable)
-    ok = video.render_cli(mg.PRESETS["mjx-sa0"], str(tmp_path / "w.mp4"), "prog", **SHORT)
+    ok = cli.report_video(mg.PRESETS["mjx-sa0"], str(tmp_path / "w.mp4"), "prog", **SHORT)
     err = capsys.readouterr().err.strip().splitlines()
     assert ok is False and err == ["prog: video skipped: no OpenGL for offscreen rendering: test"]

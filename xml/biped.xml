@@ -1,5 +1,5 @@
 <!--
-  mjx_gait bundled robot: a KHR-2HV-like 10-servo hobby biped (SPEC §1).
+  mjx_gait bundled robot: a KHR-2HV-like 10-servo hobby biped (docs/model.md).
 
   Frame: z up, the robot faces +Y, its right is +X (so Y_d is the paper's
   walking distance and X_d the sideways drift).  Units: m, kg, s, rad.

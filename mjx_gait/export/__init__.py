@@ -1,33 +1,30 @@
 """Export a gait as the servo key-frame table a real robot plays, and read it back.
 
-    python -m mjx_gait.export --design PRESET|FILE --out FILE [--format csv|json]
+The command ``python -m mjx_gait.export --design PRESET|FILE --out FILE`` is
+``mjx_gait.cli.export``; this module is the library.
 
 A gait reaches the servos as 17 key frames, one every 0.3 s from t = 0.0 to 4.8 s
-(SPEC §3): the 10 servo targets in degrees, rounded to the servo's 0.1°.  They are
+(docs/model.md, Eqs. 3–11): the 10 servo targets in degrees, rounded to the servo's 0.1°.  They are
 exactly ``gait.key_poses`` of the design, so the file *is* the simulated gait.
 Between key frames each servo moves at constant velocity (linear interpolation);
 the target of the physics step that starts at time t is the interpolated value at
 t; before the first and after the last key frame the target holds.
 ``keyframe_ctrl`` implements that rule; it reproduces ``gait.joint_targets``.
 
-The format is ``--format``, or else the suffix of ``--out`` (``.csv`` or ``.json``).
 CSV: ``#`` comment lines (source, design, units, interpolation rule, joint sign
 conventions), then a header row ``t_s,r_hip_roll_deg,...`` and one row per key
 frame.  JSON: ``{"meta": {...}, "joints": [...], "frames": [[t, 10 targets], ...]}``.
 
-The key frames are computed with numpy only (``key_poses_np``, equal to
-``gait.key_poses`` bit for bit) and no JAX function runs; JAX is still imported,
-because the ``mjx_gait`` package and ``mjx_gait.gait`` import it (about 3 s).
+The key frames are ``gait.key_poses`` run in numpy: writing and reading key
+frames imports neither JAX nor MuJoCo.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import json
 import os
-import sys
 
 import numpy as np
 
@@ -36,23 +33,19 @@ from mjx_gait.gait import (
     CONTROL_DT_S,
     CYCLE_S,
     DURATION_S,
-    LAST_WALK_K,
-    LIFT_DEG,
     N_CONTROL_POINTS,
     RESOLUTION_DEG,
     SERVOS,
-    START_LIFT_K,
-    STOP_LIFT_K,
+    key_poses,
 )
 
-PROG = "python -m mjx_gait.export"
 FORMAT = "mjx_gait.keyframes"  #: the ``format`` entry of every key-frame file
 FORMAT_VERSION = 1
 FORMATS = ("csv", "json")
 TIME_COLUMN = "t_s"
 COLUMNS = (TIME_COLUMN, *(f"{s}_deg" for s in SERVOS))  #: CSV header row
 
-#: What a positive angle does, per servo (SPEC §3, ``gait`` docstring).
+#: What a positive angle does, per servo (docs/model.md, ``gait`` docstring).
 SIGN_CONVENTIONS = {
     "r_hip_roll": "theta_1; + sways the pelvis toward the robot's right with the feet down",
     "r_hip_pitch": "theta_2; + swings the thigh forward",
@@ -77,11 +70,6 @@ DESIGN_LAYOUT = (
     f"+ d cos(2wt) + e sin(2wt) [deg], w = 2 pi / {CYCLE_S:g} s"
 )
 
-# cos(wt), sin(wt), cos(2wt) at t_k = 0.3 k, by quarter cycle q = k mod 4 (sin(2wt) = 0)
-_COS1 = np.array([1.0, 0.0, -1.0, 0.0])
-_SIN1 = np.array([0.0, 1.0, 0.0, -1.0])
-_COS2 = np.array([1.0, -1.0, 1.0, -1.0])
-
 
 def _version() -> str:
     from mjx_gait import __version__
@@ -90,37 +78,6 @@ def _version() -> str:
 
 
 # ------------------------------------------------------------------ key frames
-
-
-def key_poses_np(design) -> np.ndarray:
-    """``gait.key_poses`` of one (4, 5) design [deg] in numpy: (17, 10) targets [deg].
-
-    The same float64 operations in the same order, so the result is identical
-    bit for bit to ``gait.key_poses`` run in float64.
-    """
-    d = np.asarray(design, dtype=float)
-    if d.shape != (4, 5):
-        raise ValueError(f"design must be 4 x 5, got shape {d.shape}")
-    a, b, c, dd = (d[:, j][None, :] for j in range(4))  # (1, 4)
-    k = np.arange(N_CONTROL_POINTS)
-
-    def at(q):  # GF_1..4 at quarter-cycle indices q -> (17, 4)
-        q = q % 4
-        return a + b * _COS1[q][:, None] + c * _SIN1[q][:, None] + dd * _COS2[q][:, None]
-
-    right, left = at(k), at(k + 2)  # the left leg runs half a cycle (0.6 s) ahead
-    theta1, r, l_ = right[:, 0], right[:, 1:].copy(), left[:, 1:].copy()
-    r[k == STOP_LIFT_K] = LIFT_DEG
-    l_[k == START_LIFT_K] = LIFT_DEG
-    walking = (k > 0) & (k <= LAST_WALK_K)
-    theta1 = np.where(walking, theta1, 0.0)
-    r = np.where(walking[:, None], r, 0.0)
-    l_ = np.where(walking[:, None], l_, 0.0)
-    r[:, 1] = np.maximum(r[:, 1], 0.0)  # Eqs. 10-11: knees never bend backwards
-    l_[:, 1] = np.maximum(l_[:, 1], 0.0)
-    t1 = theta1[:, None]
-    poses = np.concatenate([t1, r, -t1, t1, l_, -t1], -1)
-    return np.round(poses / RESOLUTION_DEG) * RESOLUTION_DEG
 
 
 def keyframes(design) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +90,10 @@ def keyframes(design) -> tuple[np.ndarray, np.ndarray]:
         within 1 ulp of ``key_poses``, and ``keyframe_ctrl`` snaps them back to it).
     """
     times = np.round(np.arange(N_CONTROL_POINTS) * CONTROL_DT_S, 9)
-    poses = np.round(key_poses_np(design), 1) + 0.0  # + 0.0: no "-0.0" in the files
+    d = np.asarray(design, dtype=float)
+    if d.shape != (4, 5):
+        raise ValueError(f"design must be 4 x 5, got shape {d.shape}")
+    poses = np.round(key_poses(d), 1) + 0.0  # + 0.0: no "-0.0" in the files
     return times, poses
 
 
@@ -394,52 +354,3 @@ def read_keyframes(path: str) -> tuple[np.ndarray, np.ndarray, dict]:
         n = int(np.argmax(steps <= 0)) + 2
         raise ValueError(f"{path}: times must increase strictly (key frame {n})")
     return times, poses, meta
-
-
-# ------------------------------------------------------------------ CLI
-
-
-class _ArgParser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit code 2
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
-def parse_args(argv):
-    p = _ArgParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    p.add_argument(
-        "--design", required=True, help="preset name or design/results JSON file (sa, robust)"
-    )
-    p.add_argument("--out", required=True, help="the key-frame file to write (.csv or .json)")
-    p.add_argument(
-        "--format", choices=FORMATS, default=None, help="csv or json (default: --out's suffix)"
-    )
-    return p.parse_args(argv)
-
-
-def main(argv=None) -> int:
-    args = parse_args(argv)
-    try:
-        fmt = args.format or format_from_path(args.out)
-        folder = os.path.dirname(os.path.abspath(args.out))
-        if not os.path.isdir(folder):
-            raise ValueError(f"cannot write {args.out!r}: folder {folder!r} does not exist")
-        if os.path.isdir(args.out):
-            raise ValueError(f"cannot write {args.out!r}: it is a folder")
-        design = res.read_design(args.design)
-        write_keyframes(args.out, design, fmt, source=args.design)
-    except ValueError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"{PROG}: error: cannot write {args.out!r}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
-    times, _ = keyframes(design)
-    print(
-        f"wrote {args.out}: {len(times)} key frames, t = {times[0]:g} .. {times[-1]:g} s, "
-        f"{len(SERVOS)} servos [deg], {fmt}"
-    )
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

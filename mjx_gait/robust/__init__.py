@@ -1,25 +1,21 @@
-"""The package's main job: deterministic SA, then robust SA, then Monte Carlo
-validation (paper Fig. 1, SPEC §6–7).
+"""The package's main job as a function: deterministic SA, then robust SA, then
+Monte Carlo validation (paper Fig. 1; docs/annealing.md, docs/robust.md).
 
-    python -m mjx_gait.robust [--quick] [--method sa|pt] [--replicas 8] [--seed 0]
-                              [--out runs/robust] [--mc-samples 256]
-                              [--iterations 500] [--robust-iterations 1200]
-                              [--weights default|paper-eq28] [--sigma 0.01,0.01]
-                              [--friction 0.1] [--restitution 0.1] [--xml FILE]
-                              [--checkpoint-every 25] [--resume DIR]
-                              [--no-figures] [--video]
+``pipeline(evaluate, start, config(...))`` runs the three stages and returns the
+results document; the command ``python -m mjx_gait.robust`` (``mjx_gait.cli.robust``)
+calls it and writes the files.  The stages:
 
 1. Deterministic SA (500 iterations) from ``paper-initial`` on F = −Y_d + γP
    at the nominal floor (μ_1, μ_2) = (0.1, 0.1).
 2. If it found a feasible design: robust SA (1200 iterations) from its best on
    F = −f + γP, f = μ_Yd − σ²_Yd (Eq. 28 with the variance penalised; preset
-   ``paper-eq28`` adds it as printed), the 3σ constraints of SPEC §7 and h_1 at
+   ``paper-eq28`` adds it as printed), the 3σ constraints of docs/robust.md and h_1 at
    the nominal floor.  σ from FOSM: ``jax.jacfwd`` through every rollout.
 3. Monte Carlo validation of both final designs with common samples
    u ~ N((0.1, 0.1), diag(0.01², 0.01²)): FOSM and MC μ/σ side by side for all
    four outputs, and the share of samples that meet every constraint.
 
-Writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
+The command writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
 ``validation``), ``DIR/run.json`` (wall times) and the tables as CSV
 (``tab3.csv``, ``tab5.csv``, ``tab6.csv``, ``validation.csv``), each atomically,
 then the paper's figures as PNG (``fig05_com.png`` ... ``fig17_knee_ankle.png``,
@@ -32,16 +28,13 @@ Both SA stages checkpoint to ``DIR/checkpoint.npz``; ``--resume DIR`` continues.
 
 from __future__ import annotations
 
-import argparse
 import io
-import os
-import sys
 import time
 
 import numpy as np
 
 from mjx_gait import results as res
-from mjx_gait import sa
+from mjx_gait import search
 
 DEFAULTS = {
     "iterations": 500,  # deterministic SA (paper §4.1)
@@ -49,7 +42,7 @@ DEFAULTS = {
     "mc_samples": 256,
     "mc_seed": 2024,  # seed of the Monte Carlo floor samples (common to both designs)
     "mean": [0.1, 0.1],  # U = (friction, restitution), nominal (--friction, --restitution)
-    "sigma": [0.01, 0.01],  # σ_u (SPEC §5)
+    "sigma": [0.01, 0.01],  # σ_u (docs/model.md)
     "weights": "default",  # or "paper-eq28"
     "start": "paper-initial",
     # robust SA starts from a feasible optimum: a local search, not a new exploration
@@ -67,7 +60,7 @@ QUICK = {"iterations": 10, "robust_iterations": 10, "mc_samples": 16, "start": "
 
 def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.0):
     """The robust F of designs (N, 4, 5) through FOSM (values and ``jax.jacfwd``
-    Jacobians in one evaluator call) → ``sa.Evaluation`` with μ and σ recorded."""
+    Jacobians in one evaluator call) → ``search.Evaluation`` with μ and σ recorded."""
     from mjx_gait import objective as obj
     from mjx_gait import uncertainty as unc
 
@@ -84,7 +77,7 @@ def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.
         fields = {k: getattr(fo.mean, k) for k in unc.OUTPUTS}
         fields["n_s"] = fo.n_s
         fields.update({f"sigma_{k}": getattr(fo.std, k) for k in unc.OUTPUTS})
-        return sa.Evaluation(value, ok, fields)
+        return search.Evaluation(value, ok, fields)
 
     return f
 
@@ -261,80 +254,23 @@ def _f(v):
     return f"{'-':>9}" if v is None else f"{v:9.3f}"
 
 
-# ---------------------------------------------------------------- CLI
-
-
-def positive_float_pair(text: str) -> list:
-    try:
-        vals = [float(t) for t in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected two numbers 'a,b', got {text!r}") from None
-    if len(vals) != 2:
-        raise argparse.ArgumentTypeError(f"expected two numbers 'a,b', got {text!r}")
-    return vals
-
-
-def parse_args(argv):
-    p = sa.ArgParser(prog="python -m mjx_gait.robust", description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="short budget from mjx-sa0 (minutes)")
-    p.add_argument("--out", default=None, help="output folder (default runs/robust)")
-    p.add_argument(
-        "--mc-samples", type=sa.positive_int, default=None, help="Monte Carlo samples (256)"
-    )
-    p.add_argument("--iterations", type=sa.positive_int, default=None, help="deterministic (500)")
-    p.add_argument(
-        "--robust-iterations", type=sa.positive_int, default=None, help="robust SA (1200)"
-    )
-    p.add_argument(
-        "--weights",
-        choices=("default", "paper-eq28"),
-        default=DEFAULTS["weights"],
-        help="default: penalise σ²_Yd; paper-eq28: add it as printed",
-    )
-    p.add_argument(
-        "--sigma",
-        type=positive_float_pair,
-        default=None,
-        help="σ of friction,restitution (default 0.01,0.01)",
-    )
-    sa.add_common_args(p)
-    p.set_defaults(start=None)
-    args = p.parse_args(argv)
-    if args.method == "pt" and args.replicas < 2:
-        p.error("--replicas must be >= 2 for --method pt")
-    if args.sigma is not None and any(not np.isfinite(s) or s < 0 for s in args.sigma):
-        p.error(f"--sigma must be >= 0, got {args.sigma}")
-    return args
-
-
-def config_from_args(args) -> dict:
-    cfg = dict(sa.DEFAULTS, **DEFAULTS)
-    if args.quick:
-        cfg.update(QUICK)
-    for key in ("iterations", "robust_iterations", "mc_samples", "start", "sigma"):
-        v = getattr(args, key)
-        if v is not None:
-            cfg[key] = v
-    cfg.update(
-        seed=args.seed, method=args.method, replicas=args.replicas, weights=args.weights,
-        quick=bool(args.quick), friction=args.friction, restitution=args.restitution,
-        xml=args.xml, mean=[args.friction, args.restitution],
-    )  # fmt: skip
-    return cfg
-
-
 def pipeline(
     evaluate, start, cfg: dict, *, progress: bool = True, checkpoint_every: int = 25,
-    saver=None, resume=None, echo=print,
+    saver=None, resume=None, echo=None,
 ) -> tuple[dict, dict]:  # fmt: skip
     """Deterministic SA, robust SA if it found a feasible design, then validation
     (paper Fig. 1) with ``evaluate``; returns (the results document, wall times [s]).
 
     ``cfg``: a full config (``config(...)``); ``start``: (4, 5) design [deg].
-    ``saver(stage, det_doc)`` returns the ``checkpoint`` callable of ``sa.run`` for a
-    stage; ``resume``: (checkpoint meta, snapshot) to continue; ``echo`` prints the
-    tables as they come.  ``main`` writes the files; notebooks call this directly.
+    ``saver(stage, det_doc)`` returns the ``checkpoint`` callable of ``search.run``
+    for a stage; ``resume``: (checkpoint meta, snapshot) to continue; ``echo``: a
+    callable given each stage's table as it comes (e.g. ``print``; None: silent).
+    ``progress``: as ``search.run``'s.  The command writes the files; notebooks
+    call this directly.
     """
+    echo = echo or (lambda text: None)
+    from mjx_gait.objective import deterministic_objective
+
     t0 = time.perf_counter()
     walls = {}
     meta0, snap0 = resume if resume else (None, None)
@@ -345,22 +281,22 @@ def pipeline(
 
     common = dict(method=cfg["method"], progress=progress, checkpoint_every=checkpoint_every)
     if det is None:
-        det = sa.run(
-            sa.deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), start,
+        det = search.run(
+            deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), start,
             iterations=cfg["iterations"], seed=cfg["seed"], config=cfg,
             label="deterministic " + cfg["method"].upper(),
             checkpoint=checkpoint("deterministic"), resume=snap0, **common,
         )  # fmt: skip
         snap0 = None
     walls["deterministic_s"] = round(time.perf_counter() - t0, 2)
-    echo(sa.format_history(det["history"]))
+    echo(search.format_history(det["history"]))
     rob = None
     if det["best"]["feasible"]:
         t1 = time.perf_counter()
         rob_obj = robust_objective(
             evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"]
         )
-        rob = sa.run(
+        rob = search.run(
             rob_obj, np.asarray(det["best"]["design"]),
             iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
             config=robust_config(cfg), label="robust " + cfg["method"].upper(),
@@ -390,11 +326,20 @@ def pipeline(
     return doc, walls
 
 
+def final_best(doc: dict) -> dict:
+    """The design a pipeline run delivers: the robust best if it is feasible, else
+    the deterministic best (its ``best`` entry: design, outcome, feasible, ...)."""
+    rob = doc.get("robust")
+    if rob and rob["best"]["feasible"]:
+        return rob["best"]
+    return doc["deterministic"]["best"]
+
+
 def config(quick: bool = False, **overrides) -> dict:
     """A full robust-run config: the CLI defaults (``--quick``'s budget if ``quick``)
     with ``overrides`` (iterations=, robust_iterations=, mc_samples=, start=, seed=,
     mean=, sigma=, weights=, method=, ...)."""
-    cfg = dict(sa.DEFAULTS, **DEFAULTS)
+    cfg = dict(search.DEFAULTS, **DEFAULTS)
     if quick:
         cfg.update(QUICK)
     unknown = set(overrides) - set(cfg) - {"quick"}
@@ -406,60 +351,6 @@ def config(quick: bool = False, **overrides) -> dict:
     else:
         cfg["mean"] = [cfg["friction"], cfg["restitution"]]
     return cfg
-
-
-def main(argv=None) -> int:
-    from mjx_gait import checkpoint as ckpt
-
-    args = parse_args(argv)
-    cfg = config_from_args(args)
-    prog = "python -m mjx_gait.robust"
-    try:
-        setup = sa.prepare(args, cfg, "runs/robust")
-    except ValueError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    from mjx_gait import runtime
-
-    runtime.configure()
-    import mjx_gait as mg
-
-    evaluate = mg.make_evaluator(setup.model)
-    ckpt_path = os.path.join(setup.out, ckpt.FILENAME)
-    meta0, resume = None, None
-    if setup.resume:
-        meta0, arrays = setup.resume
-        resume = (meta0, sa.snapshot_from(meta0, arrays))
-
-    def saver(stage, det_doc=None):
-        meta = {"config": cfg, "kind": "robust", "stage": stage, "deterministic": det_doc}
-        return lambda snap: sa.save_snapshot(ckpt_path, snap, meta)
-
-    try:
-        doc, walls = pipeline(
-            evaluate, setup.start, cfg, progress=not args.no_progress,
-            checkpoint_every=args.checkpoint_every, saver=saver, resume=resume,
-        )  # fmt: skip
-    except KeyboardInterrupt:
-        print(sa.interrupted_message(prog, setup.out), file=sys.stderr)
-        return 130
-    for name, text in tables(doc).items():
-        res.write_text_atomic(os.path.join(setup.out, name), text)
-    res.write_json_atomic(os.path.join(setup.out, "results.json"), doc)
-    res.write_json_atomic(
-        os.path.join(setup.out, "run.json"),
-        dict(
-            walls, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), devices=evaluate.n_devices,
-            resumed_stage=meta0["stage"] if meta0 else None,
-        ),
-    )  # fmt: skip
-    if os.path.exists(ckpt_path):
-        os.unlink(ckpt_path)
-    print(format_validation(doc["validation"]))
-    print(summary(doc, walls))
-    print(f"wrote {os.path.join(setup.out, 'results.json')} and the CSV tables")
-    sa.write_extras(args, doc, setup, prog, cfg["mean"])
-    return 0
 
 
 def summary(doc: dict, walls: dict) -> str:
@@ -488,7 +379,3 @@ def summary(doc: dict, walls: dict) -> str:
 
 def _s(v, k=1):
     return "inf" if v is None else f"{k * v:.2f}"
-
-
-if __name__ == "__main__":
-    sys.exit(main())

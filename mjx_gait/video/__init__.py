@@ -1,8 +1,8 @@
 """Watch a walk: render a rollout offscreen to MP4 or GIF with a camera that follows.
 
-    python -m mjx_gait.video --design PRESET|FILE --out walk.mp4
-                             [--friction 0.1] [--restitution 0.1] [--fps 25]
-                             [--width 640] [--height 480] [--duration 4.8]
+The command ``python -m mjx_gait.video --design PRESET|FILE --out walk.mp4`` is
+``mjx_gait.cli.video``; this module is the library (``frames``, ``write_video``,
+``render``).
 
 The walk is the C MuJoCo reference simulation (``simulate_reference``: the same
 MJCF, floor, ``joint_targets`` and fall rules as the MJX rollout); a frame is
@@ -11,17 +11,16 @@ tracking camera following the pelvis, a 50 mm grid drawn on the floor.  A walk
 that falls ends at the last good step (held for half a second).  ``.mp4`` needs
 imageio + imageio-ffmpeg (``pip install -e ".[video]"``), ``.gif`` only Pillow.
 
-Exit status: 0 written; 2 bad input; 3 no rendering here (no OpenGL: the
-message says why in one line; on a headless Linux machine ``MUJOCO_GL=egl``
-is the default, see ``mjx_gait._gl``; or imageio-ffmpeg missing for MP4).
+``RenderUnavailable`` (one line) is raised where nothing can render here: no
+OpenGL (on a headless Linux machine ``MUJOCO_GL=egl`` is the default, see
+``mjx_gait._gl``), or imageio / imageio-ffmpeg missing for MP4; the command
+exits with status 3 (``EXIT_NO_RENDER``) for either.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
-import sys
 import warnings
 
 import numpy as np
@@ -189,86 +188,3 @@ def render(design, path: str, **kw):
     images, rate, outcome = frames(design, **kw)
     write_video(path, images, rate)
     return outcome
-
-
-def render_cli(design, path: str, prog: str, **kw) -> bool:
-    """``render`` inside a bigger run: one line on success or why it was skipped;
-    never raises."""
-    try:
-        o = render(np.asarray(design, float), path, **kw)
-    except RenderUnavailable as exc:
-        print(f"{prog}: video skipped: {exc}", file=sys.stderr)
-        return False
-    except Exception as exc:  # noqa: BLE001 - a video never stops a run
-        text = " ".join(str(exc).split())[:200]
-        print(f"{prog}: video skipped: {type(exc).__name__}: {text}", file=sys.stderr)
-        return False
-    print(f"wrote {path} (C MuJoCo walk: Y_d {float(o.y_d):.1f} mm, N_s {int(o.n_s)})")
-    return True
-
-
-def _positive(kind):
-    def parse(text):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"must be > 0, got {text}")
-        return v
-
-    return parse
-
-
-def parse_args(argv):
-    from mjx_gait.sa import ArgParser
-
-    p = ArgParser(prog="python -m mjx_gait.video", description=__doc__.split("\n\n")[0])
-    p.add_argument("--design", required=True, help="preset name or design/results JSON file")
-    p.add_argument("--out", default="walk.mp4", help="output .mp4 or .gif (default walk.mp4)")
-    p.add_argument("--friction", type=_positive(float), default=0.1, help="floor friction")
-    p.add_argument("--restitution", type=_positive(float), default=0.1, help="floor restitution")
-    p.add_argument("--fps", type=_positive(float), default=25.0, help="frames per second (25)")
-    p.add_argument("--width", type=_positive(int), default=640, help="pixels (640)")
-    p.add_argument("--height", type=_positive(int), default=480, help="pixels (480)")
-    p.add_argument(
-        "--duration", type=_positive(float), default=4.8, help="seconds to simulate (4.8)"
-    )
-    return p.parse_args(argv)
-
-
-def main(argv=None) -> int:
-    from mjx_gait import floor as floor_lib
-    from mjx_gait import results as res
-
-    prog = "python -m mjx_gait.video"
-    args = parse_args(argv)
-    try:
-        design = res.read_design(args.design, bounds=False)
-        floor_lib.check_floor(args.friction, args.restitution)
-        if os.path.splitext(args.out)[1].lower() not in (".mp4", ".gif"):
-            raise ValueError(f"--out {args.out}: must end in .mp4 or .gif")
-        res.check_out_dir(os.path.dirname(os.path.abspath(args.out)))
-    except ValueError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    try:
-        o = render(
-            design, args.out, friction=args.friction, restitution=args.restitution,
-            fps=args.fps, width=args.width, height=args.height, duration_s=args.duration,
-        )  # fmt: skip
-    except RenderUnavailable as exc:
-        print(f"{prog}: cannot render: {exc}", file=sys.stderr)
-        return EXIT_NO_RENDER
-    except ValueError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    print(
-        f"wrote {args.out}: Y_d {float(o.y_d):.1f} mm, X_d {float(o.x_d):.1f} mm, "
-        f"R_d {float(o.r_d):.1f} deg, N_s {int(o.n_s)} (C MuJoCo)"
-    )
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

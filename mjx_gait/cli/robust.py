@@ -1,0 +1,147 @@
+"""``python -m mjx_gait.robust``: the package's main job — deterministic SA, robust SA,
+Monte Carlo validation (paper Fig. 1; ``mjx_gait.robust.pipeline``).
+
+    python -m mjx_gait.robust [--quick] [--method sa|pt] [--replicas 8] [--seed 0]
+                              [--out runs/robust] [--mc-samples 256]
+                              [--iterations 500] [--robust-iterations 1200]
+                              [--weights default|paper-eq28] [--sigma 0.01,0.01]
+                              [--friction 0.1] [--restitution 0.1] [--xml FILE]
+                              [--checkpoint-every 25] [--resume DIR]
+                              [--no-figures] [--video]
+
+Writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
+``validation``), ``DIR/run.json`` (wall times, evaluator layout) and the tables
+as CSV (``tab3.csv``, ``tab5.csv``, ``tab6.csv``, ``validation.csv``), each
+atomically, then the paper's figures as PNG (``--no-figures`` skips them) and,
+with ``--video``, ``walk.mp4`` of the robust optimum.  ``--quick`` runs a short
+budget from the bundled ``mjx-sa0`` design so that every stage runs in minutes.
+Both SA stages checkpoint to ``DIR/checkpoint.npz``; ``--resume DIR`` alone
+continues with the options stored there.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from mjx_gait import robust
+from mjx_gait.cli import (
+    CONFIG_OPTIONS,
+    ArgParser,
+    add_run_args,
+    check_layout,
+    fail,
+    given_options,
+    interrupted_message,
+    nonnegative_pair,
+    positive_int,
+    resolve,
+    write_extras,
+)
+from mjx_gait.cli.sa import prepare
+
+PROG = "python -m mjx_gait.robust"
+KIND = "robust"
+ROBUST_OPTIONS = CONFIG_OPTIONS + ("robust_iterations", "mc_samples", "weights", "sigma")
+
+
+def parse_args(argv):
+    p = ArgParser(prog=PROG, description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    p.add_argument("--quick", action="store_true", help="short budget from mjx-sa0 (minutes)")
+    p.add_argument("--out", default=None, help="output folder (default runs/robust)")
+    p.add_argument(
+        "--mc-samples", type=positive_int, default=None,
+        help=f"Monte Carlo floors of the validation (default {robust.DEFAULTS['mc_samples']})",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust-iterations", type=positive_int, default=None,
+        help=f"robust SA iterations (default {robust.DEFAULTS['robust_iterations']})",
+    )  # fmt: skip
+    p.add_argument(
+        "--weights", choices=("default", "paper-eq28"), default=None,
+        help="Eq. 28 weights — default: penalise sigma^2 of Y_d; paper-eq28: add it as printed",
+    )  # fmt: skip
+    p.add_argument(
+        "--sigma", type=nonnegative_pair, default=None,
+        help="sigma of friction,restitution (>= 0 each, default 0.01,0.01)",
+    )  # fmt: skip
+    add_run_args(p, robust.DEFAULTS["iterations"])
+    args = p.parse_args(argv)
+    if args.method == "pt" and args.replicas is not None and args.replicas < 2:
+        p.error("--replicas must be >= 2 for --method pt")
+    return args
+
+
+def given_config(args) -> dict:
+    """The config entries the command line sets (``--quick`` sets its budget)."""
+    given = given_options(args, ROBUST_OPTIONS)
+    if args.quick:
+        given = {**robust.QUICK, "quick": True, **given}
+    return given
+
+
+def main(argv=None) -> int:
+    from mjx_gait import checkpoint as ckpt
+    from mjx_gait import results as res
+
+    args = parse_args(argv)
+    out_dir = args.out or args.resume or "runs/robust"
+    try:
+        cfg, stored = resolve(robust.config(), given_config(args), args, KIND, PROG)
+        cfg["mean"] = [cfg["friction"], cfg["restitution"]]  # U's mean is the nominal floor
+        start, source, model = prepare(cfg, out_dir)
+    except ValueError as exc:
+        return fail(PROG, exc)
+    from mjx_gait import runtime
+
+    runtime.configure()
+    from mjx_gait.evaluator import make_evaluator
+
+    evaluate = make_evaluator(model)
+    meta0 = stored[0] if stored else None
+    try:
+        layout = check_layout(meta0, evaluate)
+    except ValueError as exc:
+        return fail(PROG, exc)
+    ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
+    resume = None
+    if stored:
+        from mjx_gait import search
+
+        resume = (meta0, search.snapshot_from(*stored))
+
+    def saver(stage, det_doc=None):
+        from mjx_gait import search
+
+        meta = {"config": cfg, "kind": KIND, "stage": stage, "deterministic": det_doc,
+                "layout": layout}  # fmt: skip
+        return lambda snap: search.save_snapshot(ckpt_path, snap, meta)
+
+    print(f"start: {source}" + (f"; resuming the {meta0['stage']} stage" if meta0 else ""))
+    try:
+        doc, walls = robust.pipeline(
+            evaluate, start, cfg, progress=not args.no_progress,
+            checkpoint_every=args.checkpoint_every, saver=saver, resume=resume, echo=print,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(interrupted_message(PROG, out_dir), file=sys.stderr)
+        return 130
+    doc["start"]["source"] = source
+    for name, text in robust.tables(doc).items():
+        res.write_text_atomic(os.path.join(out_dir, name), text)
+    res.write_json_atomic(os.path.join(out_dir, "results.json"), doc)
+    res.write_json_atomic(
+        os.path.join(out_dir, "run.json"),
+        dict(
+            walls, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **layout,
+            resumed_stage=meta0["stage"] if meta0 else None,
+        ),
+    )  # fmt: skip
+    if os.path.exists(ckpt_path):
+        os.unlink(ckpt_path)
+    print(robust.format_validation(doc["validation"]))
+    print(robust.summary(doc, walls))
+    print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")
+    write_extras(args, doc, out_dir, model, robust.final_best(doc), cfg["mean"], PROG)
+    return 0

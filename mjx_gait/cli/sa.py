@@ -1,0 +1,146 @@
+"""``python -m mjx_gait.sa``: deterministic gait optimisation (paper §3.4–3.5, §4.1).
+
+    python -m mjx_gait.sa [--iterations 500] [--seed 0] [--method sa|pt]
+                          [--replicas 8] [--start paper-initial|FILE] [--out DIR]
+                          [--friction 0.1] [--restitution 0.1] [--xml FILE]
+                          [--checkpoint-every 25] [--resume DIR]
+                          [--no-figures] [--video]
+
+Runs simulated annealing (``--method sa``, one proposal per iteration as in the
+paper) or parallel tempering (``--method pt``: K replicas, K proposals per
+iteration in one batched evaluator call) on F = −Y_d + γP (Eq. 16) at the
+nominal floor, records the Tab. 3 history (every iteration at which a new best
+feasible design appears), writes ``DIR/results.json`` and ``DIR/run.json`` and
+prints the table, then Figs. 5–9 as PNG (``--no-figures`` skips them) and, with
+``--video``, ``walk.mp4``.
+
+The run state is checkpointed to ``DIR/checkpoint.npz`` every N iterations and
+on Ctrl-C; ``--resume DIR`` alone continues it with the options stored there
+and ends with exactly the result of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from mjx_gait import search
+from mjx_gait.cli import (
+    ArgParser,
+    add_run_args,
+    check_layout,
+    fail,
+    given_options,
+    interrupted_message,
+    load_design,
+    resolve,
+    write_extras,
+)
+
+PROG = "python -m mjx_gait.sa"
+KIND = "sa"
+
+
+def parse_args(argv):
+    p = ArgParser(prog=PROG, description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    p.add_argument("--out", default=None, help="output folder (default runs/sa)")
+    add_run_args(p, search.DEFAULTS["iterations"])
+    args = p.parse_args(argv)
+    if args.method == "pt" and args.replicas is not None and args.replicas < 2:
+        p.error("--replicas must be >= 2 for --method pt")
+    return args
+
+
+def prepare(cfg: dict, out: str):
+    """Everything a run needs that can fail on bad input, before JAX starts:
+    floor, start design, robot model, output folder (``ValueError``, one line)."""
+    from mjx_gait import floor as floor_lib
+    from mjx_gait import results as res
+    from mjx_gait.model import load_model
+
+    floor_lib.check_floor(cfg["friction"], cfg["restitution"])
+    if cfg["method"] == "pt" and cfg["replicas"] < 2:
+        raise ValueError("--replicas must be >= 2 for --method pt")
+    start, source = load_design(cfg["start"])
+    model = load_model(xml_path=cfg.get("xml"))
+    res.check_out_dir(out)
+    return start, source, model
+
+
+def main(argv=None) -> int:
+    from mjx_gait import checkpoint as ckpt
+    from mjx_gait import results as res
+
+    args = parse_args(argv)
+    out_dir = args.out or args.resume or "runs/sa"
+    try:
+        cfg, stored = resolve(search.DEFAULTS, given_options(args), args, KIND, PROG)
+        start, source, model = prepare(cfg, out_dir)
+    except ValueError as exc:
+        return fail(PROG, exc)
+    from mjx_gait import runtime
+
+    runtime.configure()
+    from mjx_gait.evaluator import make_evaluator
+    from mjx_gait.objective import deterministic_objective
+
+    t0 = time.perf_counter()
+    evaluate = make_evaluator(model)
+    meta0 = stored[0] if stored else None
+    try:
+        layout = check_layout(meta0, evaluate)
+    except ValueError as exc:
+        return fail(PROG, exc)
+    floor = (cfg["friction"], cfg["restitution"])
+    objective = deterministic_objective(evaluate, floor, cfg["gamma"])
+    ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
+    resume = search.snapshot_from(*stored) if stored else None
+    meta = {"config": cfg, "kind": KIND, "layout": layout}
+    print(f"start: {source}" + (f"; resuming at iteration {resume['iteration']}" if resume else ""))
+    try:
+        out = search.run(
+            objective, start, method=cfg["method"], iterations=cfg["iterations"],
+            seed=cfg["seed"], config=cfg, progress=not args.no_progress,
+            label=cfg["method"].upper(),
+            checkpoint=lambda snap: search.save_snapshot(ckpt_path, snap, meta),
+            checkpoint_every=args.checkpoint_every, resume=resume,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(interrupted_message(PROG, out_dir), file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - t0
+    doc = {
+        "schema_version": res.SCHEMA_VERSION,
+        "kind": KIND,
+        "config": cfg,
+        "seed": cfg["seed"],
+        "versions": res.versions(),
+        "start": {"design": res.design_list(start), "source": source},
+        **out,
+    }
+    res.write_json_atomic(os.path.join(out_dir, "results.json"), doc)
+    res.write_json_atomic(
+        os.path.join(out_dir, "run.json"),
+        {
+            "wall_s": round(wall, 2),
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            **layout,
+            "resumed_from_iteration": resume["iteration"] if resume else None,
+        },
+    )
+    if os.path.exists(ckpt_path):
+        os.unlink(ckpt_path)  # a finished run leaves its results, not a checkpoint
+    print(search.format_history(out["history"]))
+    b = out["best"]
+    print(search.format_design(b["design"], "Best design (Tab. 4 layout) [deg]"))
+    o = b["outcome"]
+    print(
+        f"best: Y_d {o['y_d']:.1f} mm, X_d {o['x_d']:.1f} mm, R_d {o['r_d']:.1f} deg, "
+        f"Z_h {o['z_h']:.1f} mm, N_s {o['n_s']}, {'feasible' if b['feasible'] else 'NOT feasible'}"
+        f" (iteration {b['iteration']}); first feasible at {out['first_feasible_iteration']}; "
+        f"{out['rollouts']} rollouts in {wall:.0f} s"
+    )
+    print(f"wrote {os.path.join(out_dir, 'results.json')}")
+    write_extras(args, doc, out_dir, model, b, floor, PROG)
+    return 0
