@@ -117,3 +117,21 @@ def run_module(module, *args, figures=False, **kw):
 def robust_tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("robust")
     return out, run_module("mjx_gait.robust", *ROBUST_TINY, "--out", str(out), figures=True)
+
+
+#: tests that share an expensive session fixture run on one xdist worker (loadgroup), so
+#: each fixture's programs are compiled once per run, not once per worker
+_GROUPS = (
+    ("robust_tiny_run", "robust-tiny-run"),
+    ("ev64", "float64-full"),
+    ("ev64_short", "float64-short"),
+    ("ev32", "float32-full"),
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        for fixture, group in _GROUPS:
+            if fixture in item.fixturenames:
+                item.add_marker(pytest.mark.xdist_group(group))
+                break
