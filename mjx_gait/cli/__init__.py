@@ -47,6 +47,13 @@ class ArgParser(argparse.ArgumentParser):
         return super().parse_args(joined, namespace)
 
 
+def describe(doc: str) -> str:
+    """A command's ``--help`` description: the first paragraph of its docstring
+    after the ``python -m ...:`` prefix."""
+    text = " ".join(doc.split("\n\n")[0].split(": ", 1)[-1].split())
+    return text[:1].upper() + text[1:]
+
+
 def fail(prog: str, message: str, status: int = 2) -> int:
     """Print ``prog: error: message`` on one line to stderr; return ``status``."""
     text = " ".join(str(message).split())

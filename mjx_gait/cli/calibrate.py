@@ -11,13 +11,13 @@ from __future__ import annotations
 import json
 import os
 
-from mjx_gait.cli import ArgParser, fail
+from mjx_gait.cli import ArgParser, describe, fail
 
 PROG = "python -m mjx_gait.calibrate"
 
 
 def main(argv=None) -> int:
-    parser = ArgParser(prog=PROG, description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    parser = ArgParser(prog=PROG, description=describe(__doc__))
     parser.add_argument("--out", default=None, help="output JSON (default: the shipped table)")
     args = parser.parse_args(argv)
     from mjx_gait import floor as floor_lib

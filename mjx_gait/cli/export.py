@@ -12,13 +12,13 @@ from __future__ import annotations
 import os
 
 from mjx_gait import export
-from mjx_gait.cli import PRESET_NAMES, ArgParser, fail, load_design
+from mjx_gait.cli import PRESET_NAMES, ArgParser, describe, fail, load_design
 
 PROG = "python -m mjx_gait.export"
 
 
 def parse_args(argv):
-    p = ArgParser(prog=PROG, description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument(
         "--design", required=True,
         help=f"a preset ({PRESET_NAMES}) or a design or results JSON file (sa, robust)",

@@ -31,6 +31,7 @@ from mjx_gait.cli import (
     ArgParser,
     add_run_args,
     check_layout,
+    describe,
     fail,
     given_options,
     interrupted_message,
@@ -47,7 +48,7 @@ ROBUST_OPTIONS = CONFIG_OPTIONS + ("robust_iterations", "mc_samples", "weights",
 
 
 def parse_args(argv):
-    p = ArgParser(prog=PROG, description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument("--quick", action="store_true", help="short budget from mjx-sa0 (minutes)")
     p.add_argument("--out", default=None, help="output folder (default runs/robust)")
     p.add_argument(

@@ -30,6 +30,7 @@ from mjx_gait.cli import (
     ArgParser,
     add_run_args,
     check_layout,
+    describe,
     fail,
     given_options,
     interrupted_message,
@@ -43,7 +44,7 @@ KIND = "sa"
 
 
 def parse_args(argv):
-    p = ArgParser(prog=PROG, description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument("--out", default=None, help="output folder (default runs/sa)")
     add_run_args(p, search.DEFAULTS["iterations"])
     args = p.parse_args(argv)

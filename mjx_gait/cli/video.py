@@ -21,6 +21,7 @@ import sys
 from mjx_gait.cli import (
     PRESET_NAMES,
     ArgParser,
+    describe,
     fail,
     finite_float,
     load_design,
@@ -32,7 +33,7 @@ PROG = "python -m mjx_gait.video"
 
 
 def parse_args(argv):
-    p = ArgParser(prog=PROG, description=__doc__.split("\n\n")[0].split(": ", 1)[1])
+    p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument(
         "--design", required=True,
         help=f"a preset ({PRESET_NAMES}) or a design, results or key-frame JSON file",
