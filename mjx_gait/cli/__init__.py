@@ -212,6 +212,35 @@ def check_layout(meta: dict | None, evaluate) -> dict:
     return layout
 
 
+def start_evaluator(model, meta: dict | None):
+    """Configure JAX for this process (host devices, compilation cache), build the MJX
+    evaluator of ``model`` and check its layout against a resumed checkpoint's
+    ``meta`` (``ValueError``); returns (evaluator, layout)."""
+    from mjx_gait import runtime
+
+    runtime.configure()
+    from mjx_gait.evaluator import make_evaluator
+
+    evaluate = make_evaluator(model)
+    return evaluate, check_layout(meta, evaluate)
+
+
+def finish(out_dir: str, doc: dict, run: dict) -> None:
+    """Write ``results.json`` and ``run.json`` (wall times, layout) atomically, then
+    drop the checkpoint: a finished run leaves its results, not a checkpoint."""
+    import time
+
+    from mjx_gait import checkpoint as ckpt
+    from mjx_gait import results as res
+
+    res.write_json_atomic(os.path.join(out_dir, "results.json"), doc)
+    run = dict(run, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+    res.write_json_atomic(os.path.join(out_dir, "run.json"), run)
+    path = os.path.join(out_dir, ckpt.FILENAME)
+    if os.path.exists(path):
+        os.unlink(path)
+
+
 def interrupted_message(prog: str, out: str) -> str:
     return (
         f"{prog}: interrupted; the state is saved in {os.path.join(out, 'checkpoint.npz')}. "

@@ -23,21 +23,21 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 
-from mjx_gait import robust
+from mjx_gait import robust, search
 from mjx_gait.cli import (
     CONFIG_OPTIONS,
     ArgParser,
     add_run_args,
-    check_layout,
     describe,
     fail,
+    finish,
     given_options,
     interrupted_message,
     nonnegative_pair,
     positive_int,
     resolve,
+    start_evaluator,
     write_extras,
 )
 from mjx_gait.cli.sa import prepare
@@ -94,27 +94,15 @@ def main(argv=None) -> int:
         start, source, model = prepare(cfg, out_dir)
     except ValueError as exc:
         return fail(PROG, exc)
-    from mjx_gait import runtime
-
-    runtime.configure()
-    from mjx_gait.evaluator import make_evaluator
-
-    evaluate = make_evaluator(model)
     meta0 = stored[0] if stored else None
     try:
-        layout = check_layout(meta0, evaluate)
+        evaluate, layout = start_evaluator(model, meta0)
     except ValueError as exc:
         return fail(PROG, exc)
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
-    resume = None
-    if stored:
-        from mjx_gait import search
-
-        resume = (meta0, search.snapshot_from(*stored))
+    resume = (meta0, search.snapshot_from(*stored)) if stored else None
 
     def saver(stage, det_doc=None):
-        from mjx_gait import search
-
         meta = {"config": cfg, "kind": KIND, "stage": stage, "deterministic": det_doc,
                 "layout": layout}  # fmt: skip
         return lambda snap: search.save_snapshot(ckpt_path, snap, meta)
@@ -131,16 +119,7 @@ def main(argv=None) -> int:
     doc["start"]["source"] = source
     for name, text in robust.tables(doc).items():
         res.write_text_atomic(os.path.join(out_dir, name), text)
-    res.write_json_atomic(os.path.join(out_dir, "results.json"), doc)
-    res.write_json_atomic(
-        os.path.join(out_dir, "run.json"),
-        dict(
-            walls, finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **layout,
-            resumed_stage=meta0["stage"] if meta0 else None,
-        ),
-    )  # fmt: skip
-    if os.path.exists(ckpt_path):
-        os.unlink(ckpt_path)
+    finish(out_dir, doc, {**walls, **layout, "resumed_stage": meta0["stage"] if meta0 else None})
     print(robust.format_validation(doc["validation"]))
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")

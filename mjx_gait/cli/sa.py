@@ -29,13 +29,14 @@ from mjx_gait import search
 from mjx_gait.cli import (
     ArgParser,
     add_run_args,
-    check_layout,
     describe,
     fail,
+    finish,
     given_options,
     interrupted_message,
     load_design,
     resolve,
+    start_evaluator,
     write_extras,
 )
 
@@ -80,19 +81,14 @@ def main(argv=None) -> int:
         start, source, model = prepare(cfg, out_dir)
     except ValueError as exc:
         return fail(PROG, exc)
-    from mjx_gait import runtime
-
-    runtime.configure()
-    from mjx_gait.evaluator import make_evaluator
-    from mjx_gait.objective import deterministic_objective
-
     t0 = time.perf_counter()
-    evaluate = make_evaluator(model)
     meta0 = stored[0] if stored else None
     try:
-        layout = check_layout(meta0, evaluate)
+        evaluate, layout = start_evaluator(model, meta0)
     except ValueError as exc:
         return fail(PROG, exc)
+    from mjx_gait.objective import deterministic_objective
+
     floor = (cfg["friction"], cfg["restitution"])
     objective = deterministic_objective(evaluate, floor, cfg["gamma"])
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
@@ -120,18 +116,10 @@ def main(argv=None) -> int:
         "start": {"design": res.design_list(start), "source": source},
         **out,
     }
-    res.write_json_atomic(os.path.join(out_dir, "results.json"), doc)
-    res.write_json_atomic(
-        os.path.join(out_dir, "run.json"),
-        {
-            "wall_s": round(wall, 2),
-            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            **layout,
-            "resumed_from_iteration": resume["iteration"] if resume else None,
-        },
-    )
-    if os.path.exists(ckpt_path):
-        os.unlink(ckpt_path)  # a finished run leaves its results, not a checkpoint
+    finish(out_dir, doc, {
+        "wall_s": round(wall, 2), **layout,
+        "resumed_from_iteration": resume["iteration"] if resume else None,
+    })  # fmt: skip
     print(search.format_history(out["history"]))
     b = out["best"]
     print(search.format_design(b["design"], "Best design (Tab. 4 layout) [deg]"))
