@@ -13,10 +13,22 @@ or a torso tilt (angle between the torso's up axis and the world's z) beyond
 ``FALL_TILT_DEG``.  The state is then frozen at the last good step, so the
 outputs are those of the moment before the fall and NaN never leaves the
 rollout.
+
+Contacts that only a fall can make (docs/model.md): a floor pair whose other geom is
+fixed to the pelvis and stays at least ``FALL_ONLY_CLEARANCE_M`` above the floor in
+every state the fall rules pass (the bundled robot's torso box: ≥ 78.5 mm) is left out
+of the MJX model (``fall_only_pairs``, ``mjx_model``), so the contact solver does not
+carry its rows in every physics step.  C MuJoCo (``reference.simulate_reference``)
+and the model as loaded keep it.  A torso that touches the floor inside a 0.02 s step
+either leaves that step in a failing state (the fall is noticed at that step, in both
+engines, and the state is frozen before it) or it would have to sink by the
+clearance and rise by it again within 0.02 s: a torso point moving at ≥ 100 ×
+clearance per second (≥ 3 m/s; ≥ 7.8 m/s for the bundled torso).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import NamedTuple
@@ -32,13 +44,22 @@ import numpy as np
 from mjx_gait import floor as floor_lib
 from mjx_gait._mjx import implicit_solver_tangents, mjx
 from mjx_gait.gait import DURATION_S, joint_targets
-from mjx_gait.model import RobotInfo
+from mjx_gait.model import (
+    FLOOR_GEOM,
+    RobotInfo,
+    fall_only_mode,
+    floor_pairs,
+    min_floor_clearance_m,
+)
 
 OUTPUT_DT_S = 0.02  #: the paper's step [s]
 N_OUTPUT_STEPS = int(round(DURATION_S / OUTPUT_DT_S))  #: 240
 FALL_HEIGHT_M = 0.12  #: pelvis below 120 mm (standing: 215.9 mm) = fallen
 FALL_TILT_DEG = 50.0  #: torso tilted more than 50° from vertical = fallen
 SOLVER_TANGENTS = ("implicit", "unrolled")  #: ``make_rollout(solver_tangents=)``
+#: Distance [m] from the floor that a geom must keep in every state the fall rules pass
+#: (beyond its pair's margin) for its floor pair to be fall-only (``fall_only_pairs``).
+FALL_ONLY_CLEARANCE_M = 0.03
 
 
 class Outcome(NamedTuple):
@@ -61,10 +82,56 @@ class Outcome(NamedTuple):
     com: jax.Array | None = None
 
 
-def put_model(m: mujoco.MjModel, dtype=jnp.float32) -> mjx.Model:
-    """``mjx.put_model`` with the JAX backend (autodiff) and floats cast to ``dtype``."""
+def put_model(m: mujoco.MjModel, dtype=jnp.float32, drop_pairs=()) -> mjx.Model:
+    """``mjx.put_model`` with the JAX backend (autodiff) and floats cast to ``dtype``.
+
+    ``drop_pairs``: indices of contact pairs of ``m`` to leave out of the MJX model
+    (every ``pair_*`` array loses those rows; the other pairs keep their order), the
+    same MJX model as one put from a copy of ``m`` without those ``<pair>``s."""
     mx = mjx.put_model(m, impl="jax", device=_local_device())
+    drop = np.unique(np.asarray(drop_pairs, dtype=int))
+    if drop.size:
+        if drop[0] < 0 or drop[-1] >= m.npair:
+            raise ValueError(f"drop_pairs must be pair indices in 0..{m.npair - 1}, got {drop}")
+        keep = np.setdiff1d(np.arange(m.npair), drop)
+        rows = {
+            f.name: getattr(mx, f.name)[keep]
+            for f in dataclasses.fields(mx)
+            if f.name.startswith("pair_")
+        }
+        mx = mx.replace(npair=int(keep.size), name_pairadr=mx.name_pairadr[keep], **rows)
     return cast_floats(mx, dtype)
+
+
+def fall_only_pairs(m: mujoco.MjModel) -> np.ndarray:
+    """Indices of the floor pairs that cannot touch while the fall rules pass.
+
+    A floor pair is fall-only when its other geom is welded to the pelvis and
+    ``model.min_floor_clearance_m`` (pelvis ≥ ``FALL_HEIGHT_M``, tilt ≤ ``FALL_TILT_DEG``,
+    any heading and joint angles) minus the pair's margin is at least
+    ``FALL_ONLY_CLEARANCE_M``.  Geoms on the legs, or of other types than
+    ``model.LOWEST_POINT_TYPES``, never are.  The bundled robot: the floor–torso pair."""
+    fid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, FLOOR_GEOM)
+    out = []
+    for ip in floor_pairs(m):
+        other = int(m.pair_geom2[ip] if m.pair_geom1[ip] == fid else m.pair_geom1[ip])
+        clearance = min_floor_clearance_m(m, other, FALL_HEIGHT_M, FALL_TILT_DEG)
+        if clearance - float(m.pair_margin[ip]) >= FALL_ONLY_CLEARANCE_M:
+            out.append(int(ip))
+    return np.array(out, dtype=int)
+
+
+def mjx_model(m: mujoco.MjModel, info: RobotInfo, dtype=jnp.float32):
+    """The MJX model a rollout of ``m`` runs, and ``info`` for it: ``(mx, info)``.
+
+    Without the ``fall_only_pairs`` unless the model says "keep"
+    (``model.fall_only_mode``; ``load_model(fall_only_pairs="keep")``).  The returned
+    info's ``floor_pairs`` are indices of ``mx``'s pairs, which is what every
+    ``Parameter.apply`` receives."""
+    drop = fall_only_pairs(m) if fall_only_mode(m) == "drop" else np.zeros(0, int)
+    mx = put_model(m, dtype, drop_pairs=drop)
+    keep = np.setdiff1d(np.arange(m.npair), drop)
+    return mx, info._replace(floor_pairs=np.flatnonzero(np.isin(keep, info.floor_pairs)))
 
 
 def _local_device():
@@ -213,6 +280,8 @@ def make_rollout(
 
     Args:
       m: the robot model (``load_model``); its floor values are replaced by ``env``.
+        MJX runs it without its fall-only floor pairs unless it says "keep"
+        (``mjx_model``); ``Parameter.apply`` gets the info of that MJX model.
       info: ``robot_info(m)``.
       dtype: float type of the simulation.
       trajectory: also return the centre-of-mass trajectory (a separate compile).
@@ -237,7 +306,7 @@ def make_rollout(
             f"solver_tangents must be one of {SOLVER_TANGENTS}, got {solver_tangents!r}"
         )
     implicit = solver_tangents == "implicit"
-    mx0 = put_model(m, dtype)
+    mx0, info = mjx_model(m, info, dtype)
     d0 = cast_floats(mjx.make_data(mx0, impl="jax", device=_local_device()), dtype)
     n_sub = info.n_substeps
     duration = n_output_steps * OUTPUT_DT_S
