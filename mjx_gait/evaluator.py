@@ -377,21 +377,27 @@ def make_evaluator(
     model: mujoco.MjModel | None = None,
     *,
     xml_path: str | None = None,
-    dtype=jnp.float32,
+    dtype=None,
     trajectory: bool = False,
     n_output_steps: int = N_OUTPUT_STEPS,
     devices=None,
     params=FLOOR,
     chunk: int | None | str = "auto",
     solver_tangents: str = "implicit",
+    engine: str = "jax",
+    nthread: int | None = None,
 ) -> Evaluator:
     """Build the batched evaluator for the bundled robot (or ``model``/``xml_path``).
+
+    ``engine="c"`` returns an ``engine_c.CEvaluator`` instead: the same call and
+    ``Outcome`` computed in C MuJoCo (``mujoco.rollout``, float64, values only; see
+    ``mjx_gait.engine_c``).
 
     Args:
       model: a ``mujoco.MjModel`` from ``load_model``; default: the bundled robot.
       xml_path: load this MJCF instead (same joints, actuators and floor).
-      dtype: ``jnp.float32`` (default, optimization) or ``jnp.float64``
-        (derivative checks; switches on ``jax_enable_x64``).
+      dtype: ``jnp.float32`` (default of engine "jax", optimization) or ``jnp.float64``
+        (derivative checks; switches on ``jax_enable_x64``); engine "c" is float64 only.
       trajectory: also return the centre-of-mass trajectory ``com`` (B[, P], 240, 3) mm.
       n_output_steps: 0.02 s steps per rollout (240 = the paper's 4.8 s).
       devices: devices to shard over (default: ``jax.devices()``, every device of
@@ -404,12 +410,37 @@ def make_evaluator(
       solver_tangents: ``"implicit"`` (default) or ``"unrolled"``: how ``jax.jacfwd``
         passes MJX's constraint solver (``rollout.make_rollout``); values do not
         depend on it.
+      engine: ``"jax"`` (default): MJX, batched and differentiable; ``"c"``: C MuJoCo,
+        values only (``devices``, ``chunk``, ``solver_tangents`` are JAX's).
+      nthread: engine "c" only: threads of ``mujoco.rollout`` (default one per core).
     """
+    if engine not in ("jax", "c"):
+        raise ValueError(f"engine must be 'jax' or 'c', got {engine!r}")
+    if engine == "c":
+        from mjx_gait import engine_c  # lazily: it is not needed by the MJX evaluator
+
+        if dtype is not None and jnp.dtype(dtype) != jnp.float64:
+            raise ValueError(f"engine='c' runs in float64 only, got dtype {jnp.dtype(dtype)}")
+        jax_only = {
+            "devices": devices is not None,
+            "chunk": not (chunk is None or (isinstance(chunk, str) and chunk == "auto")),
+            "solver_tangents": solver_tangents != "implicit",
+        }
+        for name, given in jax_only.items():
+            if given:
+                raise ValueError(f"{name}= is an option of engine='jax', not of engine='c'")
+        model = model if model is not None else load_model(xml_path=xml_path)
+        return engine_c.CEvaluator(
+            model, trajectory=trajectory, n_output_steps=n_output_steps, params=params,
+            nthread=nthread,
+        )  # fmt: skip
+    if nthread is not None:
+        raise ValueError("nthread= is an option of engine='c', not of engine='jax'")
     if model is None:
         model = load_model(xml_path=xml_path)
     return Evaluator(
         model,
-        dtype=dtype,
+        dtype=jnp.float32 if dtype is None else dtype,
         trajectory=trajectory,
         n_output_steps=n_output_steps,
         devices=devices,

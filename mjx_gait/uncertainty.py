@@ -1,4 +1,4 @@
-"""Spread of the outputs under uncertain floor (or other) parameters (SPEC §7).
+"""Spread of the outputs under uncertain floor (or other) parameters (docs/robust.md).
 
 Three estimators, all through the same batched, sharded evaluator:
 
@@ -141,6 +141,16 @@ def _with_directional_derivative(rollout):
     return f
 
 
+def _require_jax(ev, what: str) -> None:
+    """Jacobians come from ``jax.jacfwd``: refuse an evaluator of another engine (one line)."""
+    engine = getattr(ev, "engine", "jax")
+    if engine != "jax":
+        raise ValueError(
+            f"{what} needs jax.jacfwd through the rollout; engine={engine!r} gives values only: "
+            'use make_evaluator(engine="jax")'
+        )
+
+
 def values_and_jacobians(designs, u, *, evaluator: Evaluator | None = None, layout: str = "auto"):
     """Outcomes and ∂(Y_d, X_d, R_d, Z_h)/∂u of B designs at parameters ``u``.
 
@@ -160,6 +170,7 @@ def values_and_jacobians(designs, u, *, evaluator: Evaluator | None = None, layo
       Jacobian's rows follow ``OUTPUTS``.
     """
     ev = evaluator or default_evaluator()
+    _require_jax(ev, "values_and_jacobians")
     d, e, shape = ev.flatten(designs, u)
     if len(shape) != 1:
         raise ValueError(f"u must be ({ev.n_params},) or (B, {ev.n_params}), got a batch of floors")
@@ -195,6 +206,7 @@ def fosm(
       ``FOSM``: means, σ (inf where the nominal rollout falls) and Jacobians.
     """
     ev = evaluator or default_evaluator()
+    _require_jax(ev, "fosm")
     u, s = _mean_sigma(ev, mean, sigma)
     out, jac = values_and_jacobians(designs, u, evaluator=ev, layout=layout)
     return fosm_from(out, jac, u, s, ev.n_output_steps)
@@ -322,7 +334,8 @@ def monte_carlo(
       n: number of samples N.
       mean, sigma: as in ``fosm``.
       seed: seed of the parameter samples.
-      evaluator: default the bundled robot in float32.
+      evaluator: default the bundled robot in float32; ``make_evaluator(engine="c")``
+        (C MuJoCo, values only) works too.
       chunk: rollouts per evaluator call (bounds memory; one compile per size).
 
     Returns:
@@ -336,7 +349,8 @@ def monte_carlo(
     parts = []
     for i in range(0, len(samples), per):
         block = samples[i : i + per]
-        if len(block) < per:  # same shape every call: pad with the first sample
+        if len(block) < per and getattr(ev, "engine", "jax") == "jax":
+            # same shape every call (one compile): pad with the first sample
             block = np.concatenate([block, np.repeat(block[:1], per - len(block), 0)])
         parts.append(jax.tree_util.tree_map(np.asarray, ev(d, block[None])))
     out = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=1)[:, : len(samples)], *parts)

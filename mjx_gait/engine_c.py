@@ -1,0 +1,354 @@
+"""The evaluator's call on C MuJoCo: ``make_evaluator(engine="c")``, values only.
+
+``CEvaluator`` takes the same call as the MJX ``Evaluator`` — designs (B, 4, 5)
+[deg], floors ``env`` shaped (n,), (B, n), (B, P, n) or (1, P, n) — validates it
+with the same functions (``evaluator.check_designs``, ``evaluator.check_env``, so
+bad input gets the same one-line messages) and returns an ``Outcome`` with the
+same fields, units and fall rules as ``reference.simulate_reference``, computed
+in float64 by ``mujoco.rollout``: one thread per core, one ``MjModel`` copy per
+distinct floor in the batch (its contact pairs carry the floor values), the
+targets of ``gait.joint_targets`` at every physics step.
+
+How the outputs come out of the recorded states: ``mujoco.rollout`` records
+the full physics state after every physics step; the fall rules are applied
+to the states at the end of each 0.02 s output step, as the reference does,
+and N_s is the number of output steps completed before the first failure;
+Y_d, X_d, Z_h, R_d are those of the last good step (R_d sums the wrapped
+heading changes of the good steps in order, as the reference does).
+
+A MuJoCo warning (bad qacc, as the reference checks; also bad qpos or qvel,
+or a full constraint arena, which do not occur on this model) stops
+``mujoco.rollout``'s trajectory, which then repeats its last state: the engine
+finds the warning's physics step from the recorded simulation time (it stops
+advancing, or restarts at one step after MuJoCo's automatic reset) and counts
+the output step that holds it as failed.  One extra physics step is simulated
+past the end so that a warning in the very last step is seen too.
+
+Values only: the C engine has no ``jax.jacfwd``, ``jax.jit`` or ``jax.vmap``;
+asking it for Jacobians (``uncertainty.fosm``, ``values_and_jacobians``),
+batch maps or traced inputs raises a one-line ``ValueError`` that names
+``engine="jax"``.  Finite differences and Monte Carlo are values-only and work.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import threading
+
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
+import mujoco
+import numpy as np
+from mujoco import rollout as mj_rollout
+
+from mjx_gait import floor as floor_lib
+from mjx_gait.evaluator import _is_tracer, check_designs, check_env
+from mjx_gait.gait import joint_targets
+from mjx_gait.model import FLOOR_GEOM, floor_pairs, robot_info
+from mjx_gait.rollout import (
+    FALL_HEIGHT_M,
+    FALL_TILT_DEG,
+    FLOOR,
+    FRICTION,
+    N_OUTPUT_STEPS,
+    OUTPUT_DT_S,
+    RESTITUTION,
+    SERVO_GAIN,
+    Outcome,
+)
+
+ENGINE = "c"
+#: rollouts per ``mujoco.rollout`` call (at least 8 per thread): bounds the recorded
+#: states to about 1.4 MB per rollout of 4.8 s, ~180 MB per call, freed after the call
+ROLLOUTS_PER_CALL = 128
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+_CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+
+
+def values_only_error(what: str) -> ValueError:
+    """The one-line error for anything the C engine cannot give (derivatives, traces)."""
+    return ValueError(
+        f"{what} needs JAX; the C engine (engine='c') gives values only: "
+        'use make_evaluator(engine="jax")'
+    )
+
+
+def default_nthread() -> int:
+    """One thread per core this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def _set_friction(m: mujoco.MjModel, v: float) -> None:  # as model.set_floor
+    m.pair_friction[floor_pairs(m), :2] = v
+    m.geom_friction[m.geom(FLOOR_GEOM).id, 0] = v
+
+
+def _set_restitution(m: mujoco.MjModel, v: float) -> None:  # as model.set_floor
+    m.pair_solref[floor_pairs(m)] = np.asarray(floor_lib.solref(float(v)))
+
+
+def _scale_servo_gain(m: mujoco.MjModel, s: float) -> None:  # as rollout.SERVO_GAIN
+    m.actuator_gainprm[:, 0] *= s
+    m.actuator_biasprm[:, 1] *= s
+
+
+#: the uncertain parameters the C engine can set on an ``MjModel``, by identity
+_SETTERS = ((FRICTION, _set_friction), (RESTITUTION, _set_restitution),
+            (SERVO_GAIN, _scale_servo_gain))  # fmt: skip
+
+
+def _setter(p):
+    for q, f in _SETTERS:
+        if p is q:
+            return f
+    names = ", ".join(q.name for q, _ in _SETTERS)
+    raise ValueError(
+        f"engine='c' sets only the parameters {names}; got {getattr(p, 'name', p)!r} "
+        '(use make_evaluator(engine="jax"))'
+    )
+
+
+_atan2 = np.frompyfunc(math.atan2, 2, 1)  # libm's, as the reference (numpy's differs in ulps)
+
+
+def _heading(q: np.ndarray) -> np.ndarray:
+    """Heading [rad] of quaternions (..., 4) (w, x, y, z), as ``reference._heading``."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return _atan2(-2 * (x * y - w * z), 1 - 2 * (x * x + z * z)).astype(np.float64)
+
+
+class CEvaluator:
+    """Evaluate designs × floors in C MuJoCo (``mujoco.rollout``), float64, values only.
+
+    Build with ``make_evaluator(engine="c")``; call like ``Evaluator``:
+    ``ev(designs (B, 4, 5) deg, env) -> Outcome`` of numpy arrays (B,) or (B, P)
+    (Y_d, X_d, Z_h in mm, R_d in deg, N_s int32; ``com`` (..., n_output_steps, 3) mm
+    with ``trajectory=True``).
+
+    Attributes:
+      engine: ``"c"``.
+      model: the ``mujoco.MjModel`` (never changed: each floor runs on a copy).
+      info: ``robot_info(model)``.
+      dtype: float64 (C MuJoCo's ``mjtNum``).
+      trajectory, n_output_steps, params: as for ``Evaluator``.
+      nthread: threads of ``mujoco.rollout`` (default one per core).
+      n_devices: 1 — the C engine does not shard over JAX devices; its
+        parallelism is ``nthread`` threads in this process.
+      chunk: None (no vmapped lanes).
+      rollouts_per_call: rollouts per ``mujoco.rollout`` call (memory bound).
+    """
+
+    engine = ENGINE
+    n_devices = 1
+    chunk = None
+    solver_tangents = None
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        *,
+        trajectory: bool = False,
+        n_output_steps: int = N_OUTPUT_STEPS,
+        params=FLOOR,
+        nthread: int | None = None,
+        rollouts_per_call: int = ROLLOUTS_PER_CALL,
+    ):
+        self.model = model
+        self.info = robot_info(model)
+        self.dtype = np.dtype(np.float64)
+        self.trajectory = bool(trajectory)
+        self.params = tuple(params)
+        if not self.params:
+            raise ValueError("params must name at least one uncertain parameter")
+        self._setters = tuple(_setter(p) for p in self.params)
+        self.n_output_steps = int(n_output_steps)
+        if self.n_output_steps < 1:
+            raise ValueError(f"n_output_steps must be >= 1, got {n_output_steps}")
+        if nthread is None:
+            nthread = default_nthread()
+        if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or nthread < 1:
+            raise ValueError(f"nthread must be a whole number >= 1, got {nthread!r}")
+        self.nthread = int(nthread)
+        r = rollouts_per_call
+        if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
+            raise ValueError(f"rollouts_per_call must be a whole number >= 1, got {r!r}")
+        self.rollouts_per_call = max(int(r), 8 * self.nthread)
+        self._n_sub = self.info.n_substeps
+        self._n_phys = self.n_output_steps * self._n_sub
+        if abs(self._n_sub * model.opt.timestep - OUTPUT_DT_S) > 1e-9:
+            raise ValueError(f"timestep {model.opt.timestep} s must divide {OUTPUT_DT_S} s")
+        d0 = mujoco.MjData(model)
+        self._state0 = np.empty(mujoco.mj_stateSize(model, _STATE))
+        mujoco.mj_getState(model, d0, self._state0, _STATE)
+        self._qpos_at = mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_TIME.value)
+        self._qvel_at = self._qpos_at + model.nq
+        self._datas = [mujoco.MjData(model) for _ in range(self.nthread)]
+        self._kin = mujoco.MjData(model)  # for the centre-of-mass trajectory
+        self._pool = mj_rollout.Rollout(nthread=self.nthread)
+        self._lock = threading.Lock()  # one call at a time: the MjData are shared
+
+    # -- the Evaluator interface -------------------------------------------------
+
+    @property
+    def n_params(self) -> int:
+        return len(self.params)
+
+    @property
+    def nominal(self) -> np.ndarray:
+        """Nominal value of each uncertain parameter, (n_params,)."""
+        return np.array([p.nominal for p in self.params], dtype=float)
+
+    def flatten(self, designs, env):
+        """Validated (N, 4, 5) designs and (N, n) floors of the flat batch, plus the
+        output shape (B,) or (B, P); numpy float64.  The same checks and messages
+        as ``Evaluator.flatten``."""
+        d, e, rows, shape = self._flat(designs, env)
+        return d[rows], e, shape
+
+    def _flat(self, designs, env):
+        if _is_tracer(designs) or _is_tracer(env):
+            raise values_only_error("a traced call (jax.jit, jax.vmap, jax.jacfwd)")
+        d = check_designs(designs, fixed_zero=True)
+        e = check_env(env, d.shape[0], self.params)
+        b, n = d.shape[0], self.n_params
+        if e.ndim == 1:
+            return d, np.broadcast_to(e, (b, n)), np.arange(b), (b,)
+        if e.ndim == 2:
+            return d, e, np.arange(b), (b,)
+        p = e.shape[1]
+        ee = np.broadcast_to(e, (b, p, n)).reshape(b * p, n)
+        return d, ee, np.repeat(np.arange(b), p), (b, p)
+
+    def __call__(self, designs, env) -> Outcome:
+        """Outcome of every (design, floor) pair; shapes as for ``Evaluator``."""
+        d, e, rows, shape = self._flat(designs, env)
+        with self._lock:
+            out = self._simulate(d, rows, e)
+        return Outcome(*(None if x is None else x.reshape(shape + x.shape[1:]) for x in out))
+
+    def rollout(self, design, env) -> Outcome:
+        """One design (4, 5) [deg] on one floor (n,): an ``Outcome`` of numpy scalars."""
+        if _is_tracer(design) or _is_tracer(env):
+            raise values_only_error("a traced rollout (jax.jit, jax.vmap, jax.jacfwd)")
+        out = self(np.asarray(design, dtype=float)[None], np.asarray(env, dtype=float)[None])
+        return Outcome(*(None if x is None else x[0] for x in out))
+
+    def batch_map(self, fn, *, name=None):
+        raise values_only_error("batch_map (a jitted, sharded map)")
+
+    def cached_map(self, name, fn):
+        raise values_only_error(f"cached_map {name!r} (a jitted, sharded map)")
+
+    def run_flat(self, fn_map, *args):
+        raise values_only_error("run_flat (a jitted, sharded map)")
+
+    def close(self) -> None:
+        """Stop the thread pool (also done when the evaluator is garbage-collected)."""
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    # -- the simulation ----------------------------------------------------------
+
+    def _model_for(self, values: np.ndarray) -> mujoco.MjModel:
+        m = copy.copy(self.model)
+        for set_value, v in zip(self._setters, values, strict=True):
+            set_value(m, float(v))
+        return m
+
+    def _simulate(self, designs, rows, envs):
+        """Flat outputs (N,) for rows ``rows`` (design index of each) on floors ``envs``."""
+        if self._pool is None:
+            raise RuntimeError("this C evaluator was closed")
+        n = len(rows)
+        floors, floor_of = np.unique(envs, axis=0, return_inverse=True)
+        floor_of = floor_of.reshape(-1)
+        models = [self._model_for(f) for f in floors]
+        per = min(self.rollouts_per_call, n)
+        nstep = self._n_phys + 1  # one step past the end: a warning in the last step shows
+        nstate = self._state0.size
+        state = np.empty((per, nstep, nstate))
+        state0 = np.ascontiguousarray(np.broadcast_to(self._state0, (per, nstate)))
+        parts = []
+        for lo in range(0, n, per):
+            hi = min(lo + per, n)
+            k = hi - lo
+            used, which = np.unique(rows[lo:hi], return_inverse=True)
+            which = which.reshape(-1)
+            dt = self.info.timestep_s
+            ctrl = joint_targets(designs[used], dt, nstep * dt)  # (len(used), nstep, nu) rad
+            if not np.array_equal(which, np.arange(k)):  # a design on several floors
+                ctrl = ctrl[which]
+            ctrl = np.ascontiguousarray(ctrl, dtype=np.float64)
+            self._pool.rollout(
+                [models[i] for i in floor_of[lo:hi]], self._datas, state0[:k], ctrl,
+                control_spec=_CTRL, skip_checks=True, nstep=nstep, state=state[:k],
+                chunk_size=1,
+            )  # fmt: skip
+            parts.append(self._outputs(state[:k]))
+        return tuple(None if p[0] is None else np.concatenate(p) for p in zip(*parts, strict=True))
+
+    def _outputs(self, s: np.ndarray):
+        """Outcome fields (k,) from recorded states ``s`` (k, nstep + 1, nstate)."""
+        k, n_out, n_sub = s.shape[0], self.n_output_steps, self._n_sub
+        nq, nv = self.model.nq, self.model.nv
+        ends = np.arange(1, n_out + 1) * n_sub - 1
+        q = s[:, ends, self._qpos_at : self._qpos_at + nq]  # (k, J, nq) at each step's end
+        v = s[:, ends, self._qvel_at : self._qvel_at + nv]
+        # warnings: time stops (frozen trajectory) or restarts (MuJoCo's reset)
+        t = s[:, :, 0]
+        prev = np.concatenate([np.full((k, 1), self._state0[0]), t[:, :-1]], axis=1)
+        back = t <= prev
+        f = back.argmax(axis=1)
+        rk = np.arange(k)
+        warn_step = np.where(t[rk, f] < prev[rk, f], f, f - 1)  # physics step of the warning
+        warn_out = np.where(back.any(axis=1), warn_step // n_sub, n_out)
+        with np.errstate(invalid="ignore", over="ignore"):
+            x, y = q[..., 4], q[..., 5]
+            up = 1 - 2 * (x * x + y * y)
+            ok = np.isfinite(q).all(-1) & np.isfinite(v).all(-1)
+            ok &= (q[..., 2] >= FALL_HEIGHT_M) & (up >= math.cos(math.radians(FALL_TILT_DEG)))
+            ok &= np.arange(n_out)[None, :] < warn_out[:, None]
+            n_s = np.where(ok.all(axis=1), n_out, ok.argmin(axis=1)).astype(np.int32)
+            q0 = self._state0[self._qpos_at : self._qpos_at + nq]
+            qq = np.concatenate([np.broadcast_to(q0, (k, 1, nq)), q], axis=1)  # (k, J + 1, nq)
+            yaw = _heading(qq[..., 3:7])
+            dyaw = (yaw[:, 1:] - yaw[:, :-1] + math.pi) % (2 * math.pi) - math.pi
+            acc = np.concatenate([np.zeros((k, 1)), np.cumsum(dyaw, axis=1)], axis=1)
+        end = qq[rk, n_s]  # the last good state (the initial one if n_s = 0)
+        com = self._com(qq, n_s) if self.trajectory else None
+        return (
+            (end[:, 1] - q0[1]) * 1000.0,
+            (end[:, 0] - q0[0]) * 1000.0,
+            np.rad2deg(acc[rk, n_s]),
+            end[:, 2] * 1000.0,
+            n_s,
+            com,
+        )
+
+    def _com(self, qq: np.ndarray, n_s: np.ndarray) -> np.ndarray:
+        """Pelvis-subtree centre of mass [mm] (k, J, 3) at each output step, frozen at
+        the last good state after a fall (as ``simulate_reference``)."""
+        k, n_out = len(n_s), self.n_output_steps
+        m, d, body = self.model, self._kin, self.info.pelvis_body
+        com = np.empty((k, n_out, 3))
+
+        def at(qpos):
+            d.qpos[:] = qpos
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            return d.subtree_com[body] * 1000.0
+
+        for r in range(k):
+            ns = int(n_s[r])
+            for j in range(ns):
+                com[r, j] = at(qq[r, j + 1])
+            if ns < n_out:  # fallen at step ns: the last good state from there on
+                com[r, ns:] = at(qq[r, ns])
+        return com

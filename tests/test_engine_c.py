@@ -1,0 +1,234 @@
+"""``make_evaluator(engine="c")``: the evaluator's call on C MuJoCo (``mujoco.rollout``).
+
+Against the float64 MJX evaluator (16 designs × 4 floors, one call each), against
+``simulate_reference`` (the same float64 C rollout, stepped one by one), every env
+shape, the same error messages for bad input, and the refusal of Jacobian work.
+"""
+
+import copy
+import subprocess
+import sys
+
+import jax
+import mujoco
+import numpy as np
+import pytest
+from conftest import STAND_SWAY, WALKER, blend
+
+import mjx_gait as mg
+from mjx_gait import engine_c
+from mjx_gait import uncertainty as unc
+from mjx_gait.rollout import FLOOR, torso_mass
+
+# C vs MJX, both float64, full 4.8 s (the tolerances of tests/test_evaluator.py)
+DY_TOL_MM = 2.0
+DX_TOL_MM = 2.0
+DR_TOL_DEG = 0.5
+REF_TOL = 0.0  # C evaluator vs simulate_reference: the same arithmetic, bit for bit
+
+P = mg.PRESETS
+DESIGNS = {
+    "mjx-sa0": P["mjx-sa0"],
+    "mjx-ro0": P["mjx-ro0"],
+    "stand-sway": STAND_SWAY,
+    "walker-0.25": blend(WALKER, 0.25),
+    "walker-0.5": blend(WALKER, 0.5),
+    "walker-0.75": blend(WALKER, 0.75),
+    "walker-1.0": WALKER,
+    "sa0-0.5": blend(P["mjx-sa0"], 0.5),
+    "sa0-0.25": blend(P["mjx-sa0"], 0.25),
+    "ro0-0.5": blend(P["mjx-ro0"], 0.5),
+    "ro0-0.75": blend(P["mjx-ro0"], 0.75),
+    "sa483-0.25": blend(P["paper-sa483"], 0.25),
+    "initial-0.25": blend(P["paper-initial"], 0.25),
+    "paper-initial": P["paper-initial"],  # falls
+    "paper-sa483": P["paper-sa483"],  # falls
+    "paper-ro738": P["paper-ro738"],  # falls
+}
+# Left out (MJX-vs-C MuJoCo drift beyond the tolerances, seen at commit 7162bf9; this engine
+# equals simulate_reference bit for bit on them): blend(mjx-sa0, 0.75) on (0.12, 0.12), R_d
+# 0.56 deg apart; blend(paper-sa483, 0.5), standing in both, Y_d 7-28 mm and R_d 2-22 deg apart.
+FLOORS = np.array([[0.1, 0.1], [0.08, 0.1], [0.12, 0.12], [0.1, 0.05]])  # (friction, restitution)
+FIELDS = ("y_d", "x_d", "r_d", "z_h", "n_s")
+
+
+@pytest.fixture(scope="module")
+def evc():
+    """The C evaluator, full 4.8 s."""
+    ev = mg.make_evaluator(engine="c")
+    yield ev
+    ev.close()
+
+
+@pytest.fixture(scope="module")
+def evc_short():
+    """The C evaluator over 0.2 s (10 steps), for tests about logic."""
+    ev = mg.make_evaluator(engine="c", n_output_steps=10)
+    yield ev
+    ev.close()
+
+
+@pytest.fixture(scope="module")
+def c_grid(evc):
+    """C outcomes of DESIGNS × FLOORS, (16, 4) leaves."""
+    return evc(np.stack(list(DESIGNS.values())), FLOORS[None])
+
+
+@pytest.mark.slow
+@pytest.mark.x64
+def test_c_agrees_with_mjx_float64(c_grid, ev64):
+    mjx = jax.tree_util.tree_map(np.asarray, ev64(np.stack(list(DESIGNS.values())), FLOORS[None]))
+    assert c_grid.y_d.shape == mjx.y_d.shape == (len(DESIGNS), len(FLOORS))
+    np.testing.assert_array_equal(c_grid.n_s, mjx.n_s)
+    stand = (c_grid.n_s == 240) & (mjx.n_s == 240)
+    assert stand.sum() >= 40 and (~stand).sum() >= 8  # walkers and falls alike
+    for field, tol in (("y_d", DY_TOL_MM), ("x_d", DX_TOL_MM), ("r_d", DR_TOL_DEG)):
+        diff = np.abs(getattr(c_grid, field) - getattr(mjx, field))[stand]
+        assert diff.max() < tol, (field, diff.max())
+
+
+@pytest.mark.parametrize(
+    "name, floor", [("mjx-ro0", 0), ("walker-0.75", 2), ("paper-sa483", 1), ("paper-initial", 3)]
+)
+def test_c_equals_reference(c_grid, name, floor):
+    i = list(DESIGNS).index(name)
+    ref = mg.simulate_reference(DESIGNS[name], *FLOORS[floor])
+    assert int(c_grid.n_s[i, floor]) == int(ref.n_s)
+    for field in ("y_d", "x_d", "r_d", "z_h"):
+        assert abs(float(getattr(c_grid, field)[i, floor]) - float(getattr(ref, field))) <= REF_TOL
+
+
+def test_c_trajectory_equals_reference():
+    designs = np.stack([P["paper-initial"], blend(WALKER, 0.5)])  # one falls within 1.2 s
+    ev = mg.make_evaluator(engine="c", trajectory=True, n_output_steps=60)
+    out = ev(designs, [0.1, 0.05])
+    assert out.com.shape == (2, 60, 3)
+    for i, d in enumerate(designs):
+        ref = mg.simulate_reference(d, 0.1, 0.05, trajectory=True, n_output_steps=60)
+        assert int(out.n_s[i]) == int(ref.n_s)
+        np.testing.assert_allclose(out.com[i], ref.com, rtol=0, atol=REF_TOL)
+    assert int(out.n_s.min()) < 60  # the fall (and the frozen com after it) is covered
+    ev.close()
+
+
+@pytest.mark.parametrize(
+    "dof, factor, n_steps, n_s",
+    [(8, 0.22, 2, 1), (7, 0.21, 2, 1), (12, 0.1, 3, 2)],  # bad qacc at physics step 39, 20, 40
+)
+def test_bad_qacc_warning_is_a_fall(dof, factor, n_steps, n_s):
+    """A negative joint damping makes MuJoCo warn (bad qacc) and reset; ``mujoco.rollout``
+    then repeats the state.  The output step that holds the warning fails, as in
+    ``simulate_reference``: in the last physics step (39 of 40) and in the first one of
+    an output step (20, 40: the step of the reset, not the one before it)."""
+    m = mg.load_model()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    mass = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, mass)
+    m.dof_damping[dof] = -factor * mass[dof, dof] / m.opt.timestep
+    ev = mg.make_evaluator(copy.copy(m), engine="c", n_output_steps=n_steps)
+    out = ev(P["mjx-ro0"][None], [0.1, 0.1])
+    ref = mg.simulate_reference(P["mjx-ro0"], model=m, n_output_steps=n_steps)
+    assert int(out.n_s[0]) == int(ref.n_s) == n_s
+    for field in ("y_d", "x_d", "r_d", "z_h"):
+        assert abs(float(getattr(out, field)[0]) - float(getattr(ref, field))) <= REF_TOL
+    ev.close()
+
+
+def test_every_env_shape(evc_short):
+    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), blend(WALKER, 0.25)])
+    floors = np.array([[0.1, 0.1], [0.12, 0.2], [0.08, 0.3]])
+    grid = evc_short(designs, floors[None])  # (1, P, 2)
+    per = evc_short(designs, np.stack([floors] * 3))  # (B, P, 2)
+    diag = evc_short(designs, floors)  # (B, 2): floor b for design b
+    single = evc_short(designs, floors[1])  # (2,)
+    for f in FIELDS:
+        g = getattr(grid, f)
+        assert g.shape == (3, 3) and getattr(single, f).shape == (3,)
+        np.testing.assert_array_equal(getattr(per, f), g)
+        np.testing.assert_array_equal(getattr(diag, f), np.diagonal(g))
+        np.testing.assert_array_equal(getattr(single, f), g[:, 1])
+        one = getattr(evc_short.rollout(designs[2], floors[0]), f)
+        assert np.ndim(one) == 0 and one == g[2, 0]
+    assert grid.n_s.dtype == np.int32 and grid.y_d.dtype == np.float64
+    assert abs(grid.y_d[1, 0] - grid.y_d[1, 1]) > 1e-3  # floors matter
+
+
+BAD = [
+    (np.zeros((4, 5)), [0.1, 0.1]),
+    (np.zeros((2, 3, 5)), [0.1, 0.1]),
+    (np.zeros((0, 4, 5)), [0.1, 0.1]),
+    (np.full((1, 4, 5), np.nan), [0.1, 0.1]),
+    (np.ones((1, 4, 5)), [0.1, 0.1]),  # b_1, d_1, e_1 must be 0
+    (np.zeros((1, 4, 5)), [0.1, 0.1, 0.1]),
+    (np.zeros((1, 4, 5)), "floor"),
+    (np.zeros((2, 4, 5)), np.full((3, 2), 0.1)),
+    (np.zeros((2, 4, 5)), np.full((3, 4, 2), 0.1)),
+    (np.zeros((2, 4, 5)), np.full((1, 0, 2), 0.1)),
+    (np.zeros((1, 4, 5)), [0.0, 0.1]),
+    (np.zeros((1, 4, 5)), [0.1, 1.2]),
+    (np.zeros((1, 4, 5)), [np.inf, 0.1]),
+    (np.zeros((1, 4, 5)), [[[0.1, 0.1], [0.1, -0.1]]]),
+]
+
+
+@pytest.mark.x64
+def test_bad_input_gives_the_mjx_messages(evc_short, ev64_short):
+    for designs, env in BAD:
+        with pytest.raises(ValueError) as mjx:
+            ev64_short(designs, env)
+        with pytest.raises(ValueError) as c:
+            evc_short(designs, env)
+        assert str(c.value) == str(mjx.value)
+        assert "\n" not in str(c.value)
+
+
+def test_jacobians_and_traces_are_refused(evc_short):
+    d = STAND_SWAY[None]
+    calls = [
+        lambda: unc.fosm(d, evaluator=evc_short),
+        lambda: unc.values_and_jacobians(d, [0.1, 0.1], evaluator=evc_short),
+        lambda: evc_short.cached_map("jacfwd", lambda x, e: x),
+        lambda: evc_short.batch_map(lambda x, e: x),
+        lambda: evc_short.run_flat(None, d),
+        lambda: jax.jit(lambda x: evc_short(x, [0.1, 0.1]).y_d)(d),
+        lambda: jax.jacfwd(lambda e: evc_short.rollout(STAND_SWAY, e).y_d)(np.array([0.1, 0.1])),
+    ]
+    for call in calls:
+        with pytest.raises(ValueError, match='engine="jax"') as err:
+            call()
+        assert "\n" not in str(err.value)
+
+
+def test_values_only_work_runs_on_c(evc_short):
+    d = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
+    mc = unc.monte_carlo(d, 5, seed=1, evaluator=evc_short, chunk=4)  # 3 calls, the last short
+    direct = evc_short(d, mc.samples[None])
+    np.testing.assert_array_equal(mc.values.y_d, direct.y_d)
+    np.testing.assert_array_equal(mc.n_s, direct.n_s)
+    fd = unc.finite_difference(d, evaluator=evc_short)  # values only: allowed
+    assert fd.y_d.shape == (2, 2) and np.all(np.isfinite(fd.y_d))
+
+
+def test_evaluator_attributes_and_options(evc_short):
+    ev = evc_short
+    assert ev.engine == "c" and ev.n_devices == 1 and ev.chunk is None
+    assert ev.dtype == np.float64 and ev.n_output_steps == 10 and ev.params == FLOOR
+    np.testing.assert_array_equal(ev.nominal, [0.1, 0.1])
+    assert ev.nthread == engine_c.default_nthread()
+    for kw, match in [
+        ({"engine": "cuda"}, "engine must be 'jax' or 'c'"),
+        ({"engine": "c", "dtype": np.float32}, "float64 only"),
+        ({"engine": "c", "devices": jax.devices()[:1]}, "devices="),
+        ({"engine": "c", "chunk": 4}, "chunk="),
+        ({"engine": "c", "nthread": 0}, "nthread"),
+        ({"nthread": 2}, "nthread= is an option of engine='c'"),
+        ({"engine": "c", "params": FLOOR + (torso_mass(ev.model),)}, 'engine="jax"'),
+    ]:
+        with pytest.raises(ValueError, match=match):
+            mg.make_evaluator(n_output_steps=10, **kw)
+
+
+def test_evaluator_module_does_not_import_engine_c():
+    code = "import sys, mjx_gait.evaluator; assert 'mjx_gait.engine_c' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
