@@ -139,8 +139,11 @@ def main(argv=None) -> None:
     # host side of the evaluator: what one batch costs besides the rollouts
     nstep = n_phys + 1  # the evaluator steps once past the end (engine_c docstring)
     per = min(ev.rollouts_per_call, n)
+    rows = np.repeat(np.arange(b), p)  # the evaluator's rows: design-major
+    ctrl_buf = np.empty((per, nstep, m.nu))
     t = time.perf_counter()
-    mg.joint_targets(designs, m.opt.timestep, nstep * m.opt.timestep)
+    for lo in range(0, n, per):
+        ev._controls(designs, rows[lo : lo + per], ctrl_buf[: len(rows[lo : lo + per])])
     t_ctrl = time.perf_counter() - t
     t = time.perf_counter()
     for f in floors:

@@ -275,24 +275,31 @@ class CEvaluator:
         nstate = self._state0.size
         state = np.empty((per, nstep, nstate))
         state0 = np.ascontiguousarray(np.broadcast_to(self._state0, (per, nstate)))
+        ctrl = np.empty((per, nstep, self.model.nu))  # targets [rad] at every physics step
         parts = []
         for lo in range(0, n, per):
             hi = min(lo + per, n)
             k = hi - lo
-            used, which = np.unique(rows[lo:hi], return_inverse=True)
-            which = which.reshape(-1)
-            dt = self.info.timestep_s
-            ctrl = joint_targets(designs[used], dt, nstep * dt)  # (len(used), nstep, nu) rad
-            if not np.array_equal(which, np.arange(k)):  # a design on several floors
-                ctrl = ctrl[which]
-            ctrl = np.ascontiguousarray(ctrl, dtype=np.float64)
+            self._controls(designs, rows[lo:hi], ctrl[:k])
             self._pool.rollout(
-                [models[i] for i in floor_of[lo:hi]], self._datas, state0[:k], ctrl,
+                [models[i] for i in floor_of[lo:hi]], self._datas, state0[:k], ctrl[:k],
                 control_spec=_CTRL, skip_checks=True, nstep=nstep, state=state[:k],
                 chunk_size=1,
             )  # fmt: skip
             parts.append(self._outputs(state[:k]))
         return tuple(None if p[0] is None else np.concatenate(p) for p in zip(*parts, strict=True))
+
+    def _controls(self, designs: np.ndarray, rows: np.ndarray, out: np.ndarray) -> None:
+        """``gait.joint_targets`` [rad] of design ``rows[j]`` into ``out[j]`` (nstep, nu).
+
+        One design at a time into the reused buffer (a design on several floors, in
+        consecutive rows, once): ~5x faster than one batched call, whose large
+        temporaries are fresh pages on every call.  The same numbers, bit for bit."""
+        dt, nstep = self.info.timestep_s, out.shape[1]
+        for j, b in enumerate(rows):
+            if j == 0 or b != rows[j - 1]:
+                u = joint_targets(designs[b], dt, nstep * dt)  # (nstep, nu), float64
+            out[j] = u
 
     def _outputs(self, s: np.ndarray):
         """Outcome fields (k,) from recorded states ``s`` (k, nstep + 1, nstate)."""
