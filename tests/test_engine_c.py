@@ -16,7 +16,7 @@ import pytest
 from conftest import STAND_SWAY, WALKER, blend
 
 import mjx_gait as mg
-from mjx_gait import engine_c
+from mjx_gait import engine_c, study
 from mjx_gait import uncertainty as unc
 from mjx_gait.rollout import FLOOR, torso_mass
 
@@ -45,9 +45,10 @@ DESIGNS = {
     "paper-sa483": P["paper-sa483"],  # falls
     "paper-ro738": P["paper-ro738"],  # falls
 }
-# Left out (MJX-vs-C MuJoCo drift beyond the tolerances, seen at commit 7162bf9; this engine
+# Left out (MJX-vs-C MuJoCo drift beyond the tolerances, seen at commit cf3059a; this engine
 # equals simulate_reference bit for bit on them): blend(mjx-sa0, 0.75) on (0.12, 0.12), R_d
-# 0.56 deg apart; blend(paper-sa483, 0.5), standing in both, Y_d 7-28 mm and R_d 2-22 deg apart.
+# 0.56 deg apart; blend(paper-sa483, 0.5), standing in both on all 4 floors, Y_d 7-28 mm,
+# X_d 13-26 mm and R_d 2-22 deg apart.
 FLOORS = np.array([[0.1, 0.1], [0.08, 0.1], [0.12, 0.12], [0.1, 0.05]])  # (friction, restitution)
 FIELDS = ("y_d", "x_d", "r_d", "z_h", "n_s")
 
@@ -208,6 +209,8 @@ def test_values_only_work_runs_on_c(evc_short):
     np.testing.assert_array_equal(mc.n_s, direct.n_s)
     fd = unc.finite_difference(d, evaluator=evc_short)  # values only: allowed
     assert fd.y_d.shape == (2, 2) and np.all(np.isfinite(fd.y_d))
+    grid = study.floor_map(d, [0.08, 0.1], [0.1], evaluator=evc_short)
+    assert grid.outcome.y_d.shape == (2, 2, 1)
 
 
 def test_evaluator_attributes_and_options(evc_short):
