@@ -2,7 +2,7 @@
 
 ``CEvaluator`` takes the same call as the MJX ``Evaluator`` — designs (B, 4, 5)
 [deg], floors ``env`` shaped (n,), (B, n), (B, P, n) or (1, P, n) — validates it
-with the same functions (``evaluator.check_designs``, ``evaluator.check_env``, so
+with the same functions (``inputs.check_designs``, ``inputs.check_env``, so
 bad input gets the same one-line messages) and returns an ``Outcome`` with the
 same fields, units and fall rules as ``reference.simulate_reference``, computed
 in float64 by ``mujoco.rollout``: one thread per core, one ``MjModel`` copy per
@@ -45,8 +45,8 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from mjx_gait import floor as floor_lib
-from mjx_gait.evaluator import _is_tracer, check_designs, check_env
 from mjx_gait.gait import joint_targets
+from mjx_gait.inputs import check_designs, check_env, is_tracer
 from mjx_gait.model import FLOOR_GEOM, floor_pairs, robot_info
 from mjx_gait.rollout import (
     FALL_HEIGHT_M,
@@ -212,7 +212,7 @@ class CEvaluator:
         return d[rows], e, shape
 
     def _flat(self, designs, env):
-        if _is_tracer(designs) or _is_tracer(env):
+        if is_tracer(designs) or is_tracer(env):
             raise values_only_error("a traced call (jax.jit, jax.vmap, jax.jacfwd)")
         d = check_designs(designs, fixed_zero=True)
         e = check_env(env, d.shape[0], self.params)
@@ -234,7 +234,7 @@ class CEvaluator:
 
     def rollout(self, design, env) -> Outcome:
         """One design (4, 5) [deg] on one floor (n,): an ``Outcome`` of numpy scalars."""
-        if _is_tracer(design) or _is_tracer(env):
+        if is_tracer(design) or is_tracer(env):
             raise values_only_error("a traced rollout (jax.jit, jax.vmap, jax.jacfwd)")
         out = self(np.asarray(design, dtype=float)[None], np.asarray(env, dtype=float)[None])
         return Outcome(*(None if x is None else x[0] for x in out))
