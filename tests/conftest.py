@@ -130,8 +130,27 @@ _GROUPS = (
 
 
 def pytest_collection_modifyitems(config, items):
-    for item in items:
-        for fixture, group in _GROUPS:
-            if fixture in item.fixturenames:
-                item.add_marker(pytest.mark.xdist_group(group))
-                break
+    """Group the tests (see ``_GROUPS``) and order the work units longest first, so that
+    two workers finish close together: the groups (largest first), then the notebooks,
+    then the rest in file order (xdist hands out work units in collection order)."""
+    rank = {group: i for i, (_, group) in enumerate(_SCHEDULE)}
+    keys = {}
+    for i, item in enumerate(items):
+        group = next((g for fixture, g in _GROUPS if fixture in item.fixturenames), None)
+        if group is not None:
+            item.add_marker(pytest.mark.xdist_group(group))
+        elif "test_notebooks.py" in item.nodeid and "quick_mode" in item.nodeid:
+            group = "notebooks"  # scheduled early, one notebook per work unit
+        keys[item.nodeid] = (rank.get(group, len(rank)), i)
+    items.sort(key=lambda item: keys[item.nodeid])
+
+
+#: work units in the order they are handed out (measured on a clean clone: the
+#: float64 short group about 450 s of worker time, the robust tiny run about 250 s)
+_SCHEDULE = (
+    ("ev64_short", "float64-short"),
+    ("robust_tiny_run", "robust-tiny-run"),
+    ("ev64", "float64-full"),
+    (None, "notebooks"),
+    ("ev32", "float32-full"),
+)
