@@ -77,7 +77,10 @@ def simulate_reference(
     n_s = 0
     good = (d.qpos.copy(), d.qvel.copy())
     com = np.zeros((n_output_steps, 3)) if trajectory else None
-    bad = mujoco.mjtWarning.mjWARN_BADQACC
+    # MuJoCo warns and resets the state on a bad qacc, qpos or qvel; a reset clears the
+    # earlier counts but not its own, so every one of the three is checked
+    bad = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+                            mujoco.mjtWarning.mjWARN_BADQVEL)]  # fmt: skip
     if on_step is not None:
         on_step(0, m, d)
     for j in range(n_output_steps):
@@ -88,7 +91,8 @@ def simulate_reference(
         w, x, y, _ = q[3:7]
         up = 1 - 2 * (x * x + y * y)
         finite = np.all(np.isfinite(q)) and np.all(np.isfinite(d.qvel))
-        ok = finite and d.warning[bad].number == 0 and q[2] >= FALL_HEIGHT_M and up >= cos_tilt
+        warned = any(d.warning[w].number for w in bad)
+        ok = finite and not warned and q[2] >= FALL_HEIGHT_M and up >= cos_tilt
         if not ok:
             d.qpos[:], d.qvel[:] = good
             if trajectory:

@@ -114,7 +114,13 @@ def test_c_trajectory_equals_reference():
 
 @pytest.mark.parametrize(
     "dof, factor, n_steps, n_s",
-    [(8, 0.22, 2, 1), (7, 0.21, 2, 1), (12, 0.1, 3, 2)],  # bad qacc at physics step 39, 20, 40
+    [
+        (8, 0.22, 2, 1),
+        (7, 0.21, 2, 1),
+        (12, 0.1, 3, 2),  # bad qacc at physics step 39, 20, 40
+        (7, 1.0, 5, 0),
+        (12, 10.0, 5, 0),
+    ],  # then bad qpos/qvel: the reset must not look standing
 )
 def test_bad_qacc_warning_is_a_fall(dof, factor, n_steps, n_s):
     """A negative joint damping makes MuJoCo warn (bad qacc) and reset; ``mujoco.rollout``
