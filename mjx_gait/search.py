@@ -33,6 +33,7 @@ DEFAULTS = {
     "restitution": 0.1,
     "gamma": 1.0,  # penalty coefficient γ of Eq. 16
     "xml": None,  # robot MJCF (None: the bundled one)
+    "engine": "jax",  # the commands' evaluator: "jax" (MJX) or "c" (C MuJoCo, values only)
     # annealing schedules (exponential in the iteration count), chosen on this model
     # (docs/annealing.md): start almost uniform over the box, end local
     "t_start": 50.0,  # temperature at the first iteration [objective units: mm]

@@ -241,3 +241,33 @@ def test_evaluator_attributes_and_options(evc_short):
 def test_evaluator_module_does_not_import_engine_c():
     code = "import sys, mjx_gait.evaluator; assert 'mjx_gait.engine_c' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def _toy_rollout(design, u):
+    """Linear in the floor, so FOSM is exact and needs no MJX compile."""
+    import jax.numpy as jnp
+
+    v = jnp.array([100.0, 1.0, 0.5, 215.0]) + jnp.array([30.0, -4.0, 2.0, 0.1]) * u[0]
+    return mg.Outcome(v[0], v[1], v[2], v[3], jnp.array(240, jnp.int32))
+
+
+@pytest.mark.x64
+def test_robust_validation_runs_its_monte_carlo_on_the_c_engine(evc_short):
+    """``python -m mjx_gait.robust --engine c``: FOSM on the MJX side, the Monte Carlo
+    of the validation on the C engine, with the same floors as ``monte_carlo``."""
+    import jax.numpy as jnp
+
+    from mjx_gait import robust
+
+    toy = mg.Evaluator.from_rollout(_toy_rollout, params=FLOOR, dtype=jnp.float64)
+    cfg = robust.config(quick=True, mc_samples=6)
+    designs = {"deterministic": P["mjx-sa0"], "robust": P["mjx-ro0"]}
+    v = robust.validate(designs, toy, cfg, mc_evaluate=evc_short)
+    x = np.stack(list(designs.values()))
+    mc = unc.monte_carlo(x, 6, cfg["mean"], cfg["sigma"], cfg["mc_seed"], evaluator=evc_short)
+    for i, name in enumerate(designs):
+        rows = v["designs"][name]["outputs"]
+        assert rows["y_d"]["mc_mean"] == round(float(mc.mean.y_d[i]), 4)
+        assert rows["y_d"]["fosm_mean"] == round(float(_toy_rollout(x[i], cfg["mean"]).y_d), 4)
+        assert v["designs"][name]["survived_fraction"] == round(float(mc.survived_fraction[i]), 4)
+    assert v["samples"] == 6

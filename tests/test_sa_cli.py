@@ -57,3 +57,17 @@ def test_results_design_reads_back(short_run):
     out, _ = short_run
     d = res.read_design(str(out / "results.json"))
     assert d.shape == (4, 5) and mg.gait.in_bounds(d)
+
+
+def test_engine_c_runs_the_search_in_c_mujoco(tmp_path):
+    proc = run_cli("--engine", "c", "--iterations", "3", "--seed", "1", "--no-figures",
+                   "--out", str(tmp_path))  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "results.json").read_text())
+    run = json.loads((tmp_path / "run.json").read_text())
+    assert doc["config"]["engine"] == "c" and doc["rollouts"] == 4
+    assert (run["devices"], run["chunk"]) == (1, None)  # the C engine's layout, not MJX's
+    best = doc["best"]
+    ref = mg.simulate_reference(np.asarray(best["design"]), friction=0.1, restitution=0.1)
+    assert best["outcome"]["n_s"] == int(ref.n_s)
+    assert best["outcome"]["y_d"] == pytest.approx(float(ref.y_d), abs=1e-4)  # float64, C

@@ -107,10 +107,12 @@ def nonnegative_pair(text: str) -> list:
 #: options of ``sa`` and ``robust`` that are part of the run's config (stored in
 #: its checkpoint); every one defaults to None so that "given" can be told apart
 CONFIG_OPTIONS = ("iterations", "seed", "method", "replicas", "start", "friction",
-                  "restitution", "xml")  # fmt: skip
+                  "restitution", "xml", "engine")  # fmt: skip
 
 
-def add_run_args(p: argparse.ArgumentParser, iterations_default: int) -> None:
+def add_run_args(
+    p: argparse.ArgumentParser, iterations_default: int, engine_help: str | None = None
+) -> None:
     """The options shared by ``python -m mjx_gait.sa`` and ``.robust``."""
     p.add_argument(
         "--iterations", type=positive_int, default=None,
@@ -139,6 +141,10 @@ def add_run_args(p: argparse.ArgumentParser, iterations_default: int) -> None:
         help="nominal floor restitution mu_2 (in (0, 1), default 0.1)",
     )  # fmt: skip
     p.add_argument("--xml", default=None, help="another robot MJCF (same joints and actuators)")
+    p.add_argument(
+        "--engine", choices=("jax", "c"), default=None,
+        help=engine_help or "evaluator: jax (MJX, the default) or c (C MuJoCo, float64)",
+    )  # fmt: skip
     p.add_argument(
         "--checkpoint-every", type=positive_int, default=25,
         help="iterations between checkpoints (default 25)",
@@ -212,16 +218,16 @@ def check_layout(meta: dict | None, evaluate) -> dict:
     return layout
 
 
-def start_evaluator(model, meta: dict | None):
-    """Configure JAX for this process (host devices, compilation cache), build the MJX
-    evaluator of ``model`` and check its layout against a resumed checkpoint's
-    ``meta`` (``ValueError``); returns (evaluator, layout)."""
+def start_evaluator(model, meta: dict | None, engine: str = "jax"):
+    """Configure JAX for this process (host devices, compilation cache), build the
+    evaluator of ``model`` (``engine`` "jax": MJX; "c": C MuJoCo) and check its layout
+    against a resumed checkpoint's ``meta`` (``ValueError``); returns (evaluator, layout)."""
     from mjx_gait import runtime
 
     runtime.configure()
     from mjx_gait.evaluator import make_evaluator
 
-    evaluate = make_evaluator(model)
+    evaluate = make_evaluator(model, engine=engine)
     return evaluate, check_layout(meta, evaluate)
 
 

@@ -67,7 +67,11 @@ def parse_args(argv):
         "--sigma", type=nonnegative_pair, default=None,
         help="sigma of friction,restitution (>= 0 each, default 0.01,0.01)",
     )  # fmt: skip
-    add_run_args(p, robust.DEFAULTS["iterations"])
+    add_run_args(
+        p, robust.DEFAULTS["iterations"],
+        "engine of the Monte Carlo validation: jax (MJX, the default) or c (C MuJoCo, "
+        "float64); both annealing stages and FOSM always run in MJX",
+    )  # fmt: skip
     args = p.parse_args(argv)
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
         p.error("--replicas must be >= 2 for --method pt")
@@ -99,6 +103,11 @@ def main(argv=None) -> int:
         evaluate, layout = start_evaluator(model, meta0)
     except ValueError as exc:
         return fail(PROG, exc)
+    mc_evaluate = None
+    if cfg["engine"] == "c":
+        from mjx_gait.evaluator import make_evaluator
+
+        mc_evaluate = make_evaluator(model, engine="c")
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
     resume = (meta0, search.snapshot_from(*stored)) if stored else None
 
@@ -112,6 +121,7 @@ def main(argv=None) -> int:
         doc, walls = robust.pipeline(
             evaluate, start, cfg, progress=not args.no_progress,
             checkpoint_every=args.checkpoint_every, saver=saver, resume=resume, echo=print,
+            mc_evaluate=mc_evaluate,
         )  # fmt: skip
     except KeyboardInterrupt:
         print(interrupted_message(PROG, out_dir), file=sys.stderr)

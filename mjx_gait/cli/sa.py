@@ -16,7 +16,8 @@ prints the table, then Figs. 5–9 as PNG (``--no-figures`` skips them) and, wit
 
 The run state is checkpointed to ``DIR/checkpoint.npz`` every N iterations and
 on Ctrl-C; ``--resume DIR`` alone continues it with the options stored there
-and ends with exactly the result of an uninterrupted run.
+and ends with exactly the result of an uninterrupted run.  ``--engine c`` evaluates
+in C MuJoCo (float64, ``make_evaluator(engine="c")``) instead of MJX.
 """
 
 from __future__ import annotations
@@ -84,7 +85,7 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     meta0 = stored[0] if stored else None
     try:
-        evaluate, layout = start_evaluator(model, meta0)
+        evaluate, layout = start_evaluator(model, meta0, cfg["engine"])
     except ValueError as exc:
         return fail(PROG, exc)
     from mjx_gait.objective import deterministic_objective

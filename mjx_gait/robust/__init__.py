@@ -91,8 +91,11 @@ def robust_config(cfg: dict) -> dict:
 # ---------------------------------------------------------------- validation
 
 
-def validate(designs: dict, evaluate, cfg: dict) -> dict:
-    """FOSM and Monte Carlo of each named design (common samples) → JSON-ready dict."""
+def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None) -> dict:
+    """FOSM and Monte Carlo of each named design (common samples) → JSON-ready dict.
+
+    FOSM runs on ``evaluate`` (MJX: ``jax.jacfwd``); the Monte Carlo on
+    ``mc_evaluate`` if given (e.g. ``make_evaluator(engine="c")``), else on ``evaluate``."""
     import jax
 
     from mjx_gait import uncertainty as unc
@@ -106,8 +109,9 @@ def validate(designs: dict, evaluate, cfg: dict) -> dict:
     jac = np.concatenate([p[1] for p in parts])
     fo = unc.fosm_from(out, jac, cfg["mean"], cfg["sigma"], evaluate.n_output_steps)
     mc = unc.monte_carlo(
-        x, cfg["mc_samples"], cfg["mean"], cfg["sigma"], cfg["mc_seed"], evaluator=evaluate
-    )
+        x, cfg["mc_samples"], cfg["mean"], cfg["sigma"], cfg["mc_seed"],
+        evaluator=mc_evaluate or evaluate,
+    )  # fmt: skip
     out = {"samples": int(cfg["mc_samples"]), "seed": int(cfg["mc_seed"]), "designs": {}}
     notes = []
     for i, name in enumerate(names):
@@ -256,7 +260,7 @@ def _f(v):
 
 def pipeline(
     evaluate, start, cfg: dict, *, progress: bool = True, checkpoint_every: int = 25,
-    saver=None, resume=None, echo=None,
+    saver=None, resume=None, echo=None, mc_evaluate=None,
 ) -> tuple[dict, dict]:  # fmt: skip
     """Deterministic SA, robust SA if it found a feasible design, then validation
     (paper Fig. 1) with ``evaluate``; returns (the results document, wall times [s]).
@@ -265,8 +269,9 @@ def pipeline(
     ``saver(stage, det_doc)`` returns the ``checkpoint`` callable of ``search.run``
     for a stage; ``resume``: (checkpoint meta, snapshot) to continue; ``echo``: a
     callable given each stage's table as it comes (e.g. ``print``; None: silent).
-    ``progress``: as ``search.run``'s.  The command writes the files; notebooks
-    call this directly.
+    ``progress``: as ``search.run``'s.  ``mc_evaluate``: the evaluator of the Monte Carlo
+    validation (default ``evaluate``; ``make_evaluator(engine="c")`` for C MuJoCo).
+    The command writes the files; notebooks call this directly.
     """
     echo = echo or (lambda text: None)
     from mjx_gait.objective import deterministic_objective
@@ -320,7 +325,7 @@ def pipeline(
     if rob is not None and rob["best"]["feasible"]:
         designs["robust"] = rob["best"]["design"]
     t2 = time.perf_counter()
-    doc["validation"] = validate(designs, evaluate, cfg)
+    doc["validation"] = validate(designs, evaluate, cfg, mc_evaluate)
     walls["validation_s"] = round(time.perf_counter() - t2, 2)
     walls["wall_s"] = round(time.perf_counter() - t0, 2)
     return doc, walls
