@@ -115,10 +115,11 @@ runtime.configure(host_devices=1, cache_dir="")
 import jax, jax.numpy as jnp, mujoco
 import mjx_gait as mg
 from mjx_gait._mjx import mjx
-from mjx_gait.rollout import put_model
+from mjx_gait.model import robot_info
+from mjx_gait.rollout import mjx_model
 L, N = 16, 200
 def timed(m, trace=False):
-    mx = put_model(m)
+    mx, _ = mjx_model(m, robot_info(m))  # what the evaluator runs: no fall-only floor pairs
     d = mjx.make_data(mx, impl="jax")
     d = jax.jit(lambda d: jax.lax.fori_loop(0, 300, lambda i, d: mjx.step(mx, d), d))(d)
     db = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (L,) + x.shape), d)
