@@ -276,10 +276,8 @@ def save_figure(fig: Figure, path: str, dpi: int = DPI) -> str:
     """Write ``fig`` as PNG to ``path`` atomically (old file or the whole new one)."""
     from mjx_gait import results as res
 
+    # write_atomic gives the file 0666 & ~umask: a figure to share
     res.write_atomic(path, lambda f: fig.savefig(f, format="png", dpi=dpi), binary=True)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(path, 0o666 & ~umask)  # a figure to share, not a private temporary file
     return path
 
 

@@ -132,3 +132,14 @@ def test_sweep_grid_and_its_figures():
         study.sweep(designs, {"servo_gain": [1.0]}, evaluator=ev)
     with pytest.raises(ValueError, match="two parameters"):
         plots.map_figure(one)
+
+
+def test_a_saved_figure_gets_the_umask_mode_not_0600(tmp_path):
+    import os
+
+    old = os.umask(0o022)
+    try:
+        path = plots.save_figure(Figure(figsize=(1, 1)), str(tmp_path / "f.png"))
+    finally:
+        os.umask(old)
+    assert os.stat(path).st_mode & 0o777 == 0o644
