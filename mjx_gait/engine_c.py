@@ -64,6 +64,8 @@ ENGINE = "c"
 #: rollouts per ``mujoco.rollout`` call (at least 8 per thread): bounds the recorded
 #: states to about 1.4 MB per rollout of 4.8 s, ~180 MB per call, freed after the call
 ROLLOUTS_PER_CALL = 128
+#: ``early_stop``: output steps (0.02 s each) every rollout runs before survivors rerun
+EARLY_STOP_PROBE = 30
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 _CTRL = mujoco.mjtState.mjSTATE_CTRL.value
 
@@ -142,6 +144,12 @@ class CEvaluator:
         parallelism is ``nthread`` threads in this process.
       chunk: None (no vmapped lanes).
       rollouts_per_call: rollouts per ``mujoco.rollout`` call (memory bound).
+      early_stop: run every rollout for ``EARLY_STOP_PROBE`` output steps (0.6 s)
+        first and stop those that have fallen by then; the others run again from
+        the start.  The values are those of the default run, bit for bit (a fallen
+        rollout's outputs are those of its last good state); a search that
+        proposes many early fallers runs several times faster, a batch of walkers
+        pays 12.5 % more.
     """
 
     engine = ENGINE
@@ -158,6 +166,7 @@ class CEvaluator:
         params=FLOOR,
         nthread: int | None = None,
         rollouts_per_call: int = ROLLOUTS_PER_CALL,
+        early_stop: bool = False,
     ):
         self.model = model
         self.info = robot_info(model)
@@ -179,6 +188,7 @@ class CEvaluator:
         if isinstance(r, bool) or not isinstance(r, (int, np.integer)) or r < 1:
             raise ValueError(f"rollouts_per_call must be a whole number >= 1, got {r!r}")
         self.rollouts_per_call = max(int(r), 8 * self.nthread)
+        self.early_stop = bool(early_stop)
         self._n_sub = self.info.n_substeps
         self._n_phys = self.n_output_steps * self._n_sub
         if abs(self._n_sub * model.opt.timestep - OUTPUT_DT_S) > 1e-9:
@@ -281,13 +291,45 @@ class CEvaluator:
             hi = min(lo + per, n)
             k = hi - lo
             self._controls(designs, rows[lo:hi], ctrl[:k])
-            self._pool.rollout(
-                [models[i] for i in floor_of[lo:hi]], self._datas, state0[:k], ctrl[:k],
-                control_spec=_CTRL, skip_checks=True, nstep=nstep, state=state[:k],
-                chunk_size=1,
-            )  # fmt: skip
+            ms = [models[i] for i in floor_of[lo:hi]]
+            if self.early_stop:
+                self._probed(ms, state0[:k], ctrl[:k], state[:k])
+            else:
+                self._pool.rollout(
+                    ms, self._datas, state0[:k], ctrl[:k], control_spec=_CTRL,
+                    skip_checks=True, nstep=nstep, state=state[:k], chunk_size=1,
+                )  # fmt: skip
             parts.append(self._outputs(state[:k]))
         return tuple(None if p[0] is None else np.concatenate(p) for p in zip(*parts, strict=True))
+
+    def _probed(self, models, state0, ctrl, state) -> None:
+        """``early_stop``: fill ``state`` (k, nstep, nstate).  Every rollout first runs
+        ``EARLY_STOP_PROBE`` output steps; one that has fallen by then keeps its
+        last state from there on (time frozen, which ``_outputs`` reads as a stop
+        after the fall); the others run again from the start over the whole horizon,
+        so their states are those of the default run, bit for bit."""
+        k, nstep = state.shape[:2]
+        probe = min(EARLY_STOP_PROBE * self._n_sub, nstep)
+        head = np.empty((k, probe, state.shape[2]))  # contiguous: rollout writes it raw
+        self._pool.rollout(
+            models, self._datas, state0, np.ascontiguousarray(ctrl[:, :probe]),
+            control_spec=_CTRL, skip_checks=True, nstep=probe, state=head, chunk_size=1,
+        )  # fmt: skip
+        state[:, :probe] = head
+        if probe == nstep:
+            return
+        ok = self._step_ok(head, probe // self._n_sub)[0]
+        fell = ~ok.all(axis=1)
+        state[fell, probe:] = state[fell, probe - 1 : probe]
+        go = np.flatnonzero(~fell)
+        if go.size:
+            full = np.empty((go.size, nstep, state.shape[2]))
+            self._pool.rollout(
+                [models[i] for i in go], self._datas, state0[go],
+                np.ascontiguousarray(ctrl[go]), control_spec=_CTRL, skip_checks=True,
+                nstep=nstep, state=full, chunk_size=1,
+            )  # fmt: skip
+            state[go] = full
 
     def _controls(self, designs: np.ndarray, rows: np.ndarray, out: np.ndarray) -> None:
         """``gait.joint_targets`` [rad] of design ``rows[j]`` into ``out[j]`` (nstep, nu).
@@ -301,9 +343,11 @@ class CEvaluator:
                 u = joint_targets(designs[b], dt, nstep * dt)  # (nstep, nu), float64
             out[j] = u
 
-    def _outputs(self, s: np.ndarray):
-        """Outcome fields (k,) from recorded states ``s`` (k, nstep + 1, nstate)."""
-        k, n_out, n_sub = s.shape[0], self.n_output_steps, self._n_sub
+    def _step_ok(self, s: np.ndarray, n_out: int):
+        """``(ok, q)``: whether each of the first ``n_out`` output steps of the states
+        ``s`` (k, >= n_out * n_sub, nstate) passes the fall rules and shows no MuJoCo
+        warning, (k, n_out) bool; and the positions at each step's end (k, n_out, nq)."""
+        k, n_sub = s.shape[0], self._n_sub
         nq, nv = self.model.nq, self.model.nv
         ends = np.arange(1, n_out + 1) * n_sub - 1
         q = s[:, ends, self._qpos_at : self._qpos_at + nq]  # (k, J, nq) at each step's end
@@ -322,7 +366,15 @@ class CEvaluator:
             ok = np.isfinite(q).all(-1) & np.isfinite(v).all(-1)
             ok &= (q[..., 2] >= FALL_HEIGHT_M) & (up >= math.cos(math.radians(FALL_TILT_DEG)))
             ok &= np.arange(n_out)[None, :] < warn_out[:, None]
-            n_s = np.where(ok.all(axis=1), n_out, ok.argmin(axis=1)).astype(np.int32)
+        return ok, q
+
+    def _outputs(self, s: np.ndarray):
+        """Outcome fields (k,) from recorded states ``s`` (k, nstep + 1, nstate)."""
+        k, n_out, nq = s.shape[0], self.n_output_steps, self.model.nq
+        ok, q = self._step_ok(s, n_out)
+        rk = np.arange(k)
+        n_s = np.where(ok.all(axis=1), n_out, ok.argmin(axis=1)).astype(np.int32)
+        with np.errstate(invalid="ignore", over="ignore"):
             q0 = self._state0[self._qpos_at : self._qpos_at + nq]
             qq = np.concatenate([np.broadcast_to(q0, (k, 1, nq)), q], axis=1)  # (k, J + 1, nq)
             yaw = _heading(qq[..., 3:7])

@@ -332,6 +332,7 @@ def make_evaluator(
     solver_tangents: str = "implicit",
     engine: str = "jax",
     nthread: int | None = None,
+    early_stop: bool = False,
 ) -> Evaluator:
     """Build the batched evaluator for the bundled robot (or ``model``/``xml_path``).
 
@@ -359,6 +360,9 @@ def make_evaluator(
       engine: ``"jax"`` (default): MJX, batched and differentiable; ``"c"``: C MuJoCo,
         values only (``devices``, ``chunk``, ``solver_tangents`` are JAX's).
       nthread: engine "c" only: threads of ``mujoco.rollout`` (default one per core).
+      early_stop: engine "c" only: stop each rollout once it has fallen (faster for
+        searches that propose many fallers; values equal to solver tolerance, not
+        bit for bit; ``engine_c.CEvaluator``).
     """
     if engine not in ("jax", "c"):
         raise ValueError(f"engine must be 'jax' or 'c', got {engine!r}")
@@ -378,10 +382,12 @@ def make_evaluator(
         model = model if model is not None else load_model(xml_path=xml_path)
         return engine_c.CEvaluator(
             model, trajectory=trajectory, n_output_steps=n_output_steps, params=params,
-            nthread=nthread,
+            nthread=nthread, early_stop=early_stop,
         )  # fmt: skip
     if nthread is not None:
         raise ValueError("nthread= is an option of engine='c', not of engine='jax'")
+    if early_stop:
+        raise ValueError("early_stop= is an option of engine='c', not of engine='jax'")
     if model is None:
         model = load_model(xml_path=xml_path)
     return Evaluator(

@@ -271,3 +271,20 @@ def test_robust_validation_runs_its_monte_carlo_on_the_c_engine(evc_short):
         assert rows["y_d"]["fosm_mean"] == round(float(_toy_rollout(x[i], cfg["mean"]).y_d), 4)
         assert v["designs"][name]["survived_fraction"] == round(float(mc.survived_fraction[i]), 4)
     assert v["samples"] == 6
+
+
+
+def test_early_stop_gives_the_full_runs_values_bit_for_bit(c_grid):
+    """``early_stop=True`` (fallers stop after a 0.6 s probe, the rest run again in
+    full) on the 16 designs x 4 floors: every output equal to the default run's."""
+    ev = mg.make_evaluator(engine="c", early_stop=True)
+    try:
+        got = ev(np.stack(list(DESIGNS.values())), FLOORS[None])
+    finally:
+        ev.close()
+    early = c_grid.n_s < engine_c.EARLY_STOP_PROBE
+    assert early.sum() >= 8 and (c_grid.n_s == 240).sum() >= 12  # both kinds are tested
+    for f in FIELDS:
+        np.testing.assert_array_equal(getattr(got, f), getattr(c_grid, f))
+    with pytest.raises(ValueError, match="early_stop= is an option of engine='c'"):
+        mg.make_evaluator(early_stop=True)
