@@ -22,7 +22,8 @@ same *MJX wall time*, not the same number of rollouts:
 3. a method with K proposals per iteration runs ⌊budget / t(K)⌋ iterations.
 
 The searches themselves run on the C engine (``make_evaluator(engine="c")``,
-one thread per worker process, ``--workers`` processes), which gives the same
+one thread per worker process, ``--workers`` processes, fallers stopped after
+a 0.6 s probe: ``early_stop=True``, bit for bit the same values), which gives the same
 values as MJX to well under a millimetre on these designs (tests/test_engine_c.py)
 and is several times faster per rollout here; the C wall time of each run is
 reported too.  Confirm the chosen default on MJX itself with ``python -m
@@ -97,7 +98,7 @@ def _run(job: dict) -> dict:
     from mjx_gait import objective, search
 
     if "f" not in _WORKER:
-        ev = mg.make_evaluator(engine="c", nthread=1)
+        ev = mg.make_evaluator(engine="c", nthread=1, early_stop=True)
         _WORKER["f"] = objective.deterministic_objective(ev, env=(0.1, 0.1))
     cfg = dict(job["config"], replicas=job["k"])
     t = time.perf_counter()

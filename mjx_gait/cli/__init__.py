@@ -114,18 +114,22 @@ def add_run_args(
     p: argparse.ArgumentParser, iterations_default: int, engine_help: str | None = None
 ) -> None:
     """The options shared by ``python -m mjx_gait.sa`` and ``.robust``."""
+    from mjx_gait.search import METHODS
+
     p.add_argument(
         "--iterations", type=positive_int, default=None,
         help=f"iterations of the deterministic search (default {iterations_default}, the paper's)",
     )  # fmt: skip
     p.add_argument("--seed", type=int, default=None, help="PRNG seed (default 0)")
     p.add_argument(
-        "--method", choices=("sa", "pt"), default=None,
-        help="sa: the paper's one-proposal SA (default); pt: parallel tempering",
+        "--method", choices=METHODS, default=None,
+        help="sa: the paper's one-proposal SA (default); pt: parallel tempering; chains: K "
+        "independent SA chains; restarts: K chains restarted on stagnation; cmaes: CMA-ES",
     )  # fmt: skip
     p.add_argument(
         "--replicas", type=positive_int, default=None,
-        help="PT replicas K (proposals per iteration), default 8",
+        help="K, the proposals per iteration of every batch method (pt, chains, restarts, "
+        "cmaes; >= 2 for pt), default 8",
     )  # fmt: skip
     p.add_argument(
         "--start", default=None,
@@ -227,7 +231,9 @@ def start_evaluator(model, meta: dict | None, engine: str = "jax"):
     runtime.configure()
     from mjx_gait.evaluator import make_evaluator
 
-    evaluate = make_evaluator(model, engine=engine)
+    # C: stop fallers after a 0.6 s probe (a search proposes many; values bit for bit)
+    extra = {"early_stop": True} if engine == "c" else {}
+    evaluate = make_evaluator(model, engine=engine, **extra)
     return evaluate, check_layout(meta, evaluate)
 
 
