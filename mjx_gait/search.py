@@ -42,9 +42,24 @@ DEFAULTS = {
     "step_end": 0.02,
     "explore_fraction": 0.3,  # fraction of the run held at the starting T and step
     "move_prob": 1.0,  # probability that each free coefficient moves in a proposal
-    "ladder_ratio": 10.0,  # PT: hottest / coldest temperature
+    "ladder_ratio": 10.0,  # PT: hottest / coldest temperature (the start of an adapted ladder)
+    # batch methods (pt, chains, restarts, cmaes: K = "replicas" proposals per iteration;
+    # docs/annealing.md "Methods that use the batch width")
+    "restart_after": None,  # restart / re-seed after this many iterations without a new
+    # best [iterations]; None: the method's own default (chains: never; restarts, pt and
+    # cmaes: 25 % of the run, at least 1); 0: never
+    "restart_to": "best",  # chains, restarts, cmaes: where a restart begins: "best" (warm:
+    # the best current state of the other chains; CMA-ES: the best design seen) or "fresh"
+    # (a uniform draw over the box)
+    "restart_reset_clock": False,  # chains, restarts: a restarted chain's T / step clock
+    # goes back to the first iteration of the decay (False: it keeps cooling)
+    "adapt_ladder": True,  # PT: adapt the ladder's log spacings to the target swap rate
+    "target_swap": 0.3,  # PT: swap acceptance the ladder adapts to (in (0, 1); 0.2-0.4)
+    "cmaes_sigma": 0.3,  # CMA-ES: initial step size sigma0, fraction of each entry's width
 }
-METHODS = ("sa", "pt")
+METHODS = ("sa", "pt", "chains", "restarts", "cmaes")
+#: the fraction of the run after which ``restart_after=None`` restarts (restarts, pt, cmaes)
+RESTART_FRACTION = 0.25
 
 
 class Evaluation(NamedTuple):
@@ -63,16 +78,22 @@ class Progress(NamedTuple):
     best_value: float  # lowest F so far
     n_feasible: int  # rows in the history (new best feasible designs)
     best_y_d: float | None  # Y_d [mm] of the best feasible design, None before one
+    swap_acceptance: float | None = None  # pt: running mean of the swap acceptance
+    coldest_value: float | None = None  # F of the coldest replica's current design (pt),
+    # of the best current chain (chains, restarts); None for sa and cmaes
 
 
 def make_annealer(method: str, iterations: int, cfg: dict):
-    """The ``anneal`` kernel of ``method`` with the schedules of ``cfg`` (see DEFAULTS):
+    """The ``anneal`` kernel of ``method`` with the settings of ``cfg`` (see DEFAULTS):
     T and the step are held for ``explore_fraction`` of the run, then decay
-    exponentially to their end values at the last iteration."""
+    exponentially to their end values at the last iteration (sa, pt, chains,
+    restarts); ``replicas`` is K, the proposals per iteration, of every method but sa."""
     import optax
 
     from mjx_gait import anneal
 
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r} ({', '.join(METHODS)})")
     hold = int(round(cfg["explore_fraction"] * iterations))
 
     def expo(a, b):
@@ -81,13 +102,39 @@ def make_annealer(method: str, iterations: int, cfg: dict):
 
     temp = expo(cfg["t_start"], cfg["t_end"])
     step = expo(cfg["step_start"], cfg["step_end"])
+    restart = restart_after(method, iterations, cfg)
     if method == "sa":
         return anneal.simulated_annealing(temp, step, move_prob=cfg["move_prob"])
     if method == "pt":
         return anneal.parallel_tempering(
-            cfg["replicas"], temp, step, cfg["ladder_ratio"], move_prob=cfg["move_prob"]
-        )
-    raise ValueError(f"unknown method {method!r} ({' or '.join(METHODS)})")
+            cfg["replicas"], temp, step, cfg["ladder_ratio"], move_prob=cfg["move_prob"],
+            adapt_ladder=bool(cfg["adapt_ladder"]), target_swap=cfg["target_swap"],
+            restart_after=restart,
+        )  # fmt: skip
+    if method in ("chains", "restarts"):
+        return anneal.annealing_chains(
+            cfg["replicas"], temp, step, restart_after=restart, restart_to=cfg["restart_to"],
+            restart_clock=hold if cfg["restart_reset_clock"] else None,
+            move_prob=cfg["move_prob"],
+        )  # fmt: skip
+    return anneal.cma_es(
+        cfg["replicas"], sigma=cfg["cmaes_sigma"], restart_after=restart,
+        restart_to=cfg["restart_to"],
+    )  # fmt: skip
+
+
+def restart_after(method: str, iterations: int, cfg: dict) -> int:
+    """Iterations without a new best after which ``method`` restarts (0: never):
+    ``cfg["restart_after"]``, or when that is None the method's default (chains and
+    sa: never; restarts, pt, cmaes: ``RESTART_FRACTION`` of the run, at least 1)."""
+    r = cfg.get("restart_after")
+    if r is None:
+        if method in ("sa", "chains"):
+            return 0
+        return max(1, int(round(RESTART_FRACTION * iterations)))
+    if isinstance(r, bool) or int(r) != r or r < 0:
+        raise ValueError(f"restart_after must be a whole number >= 0 or None, got {r!r}")
+    return int(r)
 
 
 def run(
@@ -111,7 +158,7 @@ def run(
 
     Args:
       objective: ``objective(designs (N, 4, 5)) -> Evaluation``; N = 1 for SA,
-        the replica count for PT.
+        K = ``config["replicas"]`` for the batch methods (pt, chains, restarts, cmaes).
       method, iterations, seed, config: the kernel (``make_annealer``) and its
         schedules; ``config`` entries override ``DEFAULTS``.
       progress: a callable receiving a ``Progress`` after every iteration, or
@@ -155,14 +202,12 @@ class _Loop:
     """The state of one ``run``: kernel state, key, history and bests."""
 
     def __init__(self, objective, start, method, iterations, seed, config):
-        import jax
-
         self.cfg = dict(DEFAULTS, **(config or {}))
-        self.kernel = make_annealer(method, iterations, self.cfg)
+        self.kernel, self.ask, self.tell = _compiled(method, iterations, self.cfg)
         self.objective, self.start, self.method, self.seed = objective, start, method, seed
         self.iterations = iterations
-        self.k = self.cfg["replicas"] if method == "pt" else 1
-        self.ask, self.tell = jax.jit(self.kernel.ask), jax.jit(self.kernel.tell)
+        self.batch = method != "sa"  # K proposals per iteration, one objective call
+        self.k = int(self.cfg["replicas"]) if self.batch else 1
 
     def begin(self):
         import jax
@@ -184,6 +229,12 @@ class _Loop:
         import jax.numpy as jnp
 
         template = self.kernel.init(jnp.asarray(self.start), 0.0, False)
+        missing = [f for f in template._fields if f not in snap["state"]]
+        if missing:
+            raise ValueError(
+                f"the checkpoint has no {', '.join(missing)} in its {self.method} state "
+                "(written by an older mjx_gait): it cannot be resumed by this one"
+            )
         self.state = template._replace(
             **{f: jnp.asarray(snap["state"][f], getattr(template, f).dtype)
                for f in template._fields}
@@ -201,33 +252,38 @@ class _Loop:
 
         self.key, k1, k2 = jax.random.split(self.key, 3)
         x = np.asarray(self.ask(k1, self.state))
-        pt = self.method == "pt"
-        xs = x if pt else x[None]
+        xs = x if self.batch else x[None]
         ev = self.objective(xs)
-        if pt:
+        if self.batch:
             self.state, info = self.tell(k2, self.state, jnp.asarray(xs), ev.value, ev.feasible)
-            j = int(info.best_proposal)
         else:
             self.state, info = self.tell(
                 k2, self.state, jnp.asarray(x), ev.value[0], ev.feasible[0]
             )
-            j = 0
+        j = int(info.best_proposal)
         self.rollouts += self.k
         if bool(info.new_best_feasible):
             self.history.append(dict(_row(it, ev, j), rollouts=self.rollouts))
             self.best_outcome = {n: float(v[j]) for n, v in ev.outcome.items()}
             self.best_feasible, self.best_iteration = True, it
         elif not self.best_feasible:
-            i = int(np.argmin(ev.value))
-            if ev.value[i] <= float(self.state.best_value) and ev.value[i] < np.inf:
+            values = np.where(np.isnan(ev.value), np.inf, ev.value)
+            i = int(np.argmin(values))
+            if values[i] <= float(self.state.best_value) and values[i] < np.inf:
                 self.best_outcome = {n: float(v[i]) for n, v in ev.outcome.items()}
                 self.best_iteration = it
         self.done = it
 
     def progress(self, it: int) -> Progress:
+        s = self.state
         best_y = self.history[-1]["y_d"] if self.history else None
+        swap = cold = None
+        if self.method == "pt":
+            swap, cold = float(s.swap_rate), float(s.values[0])
+        elif self.method in ("chains", "restarts"):
+            cold = float(np.min(np.asarray(s.values)))
         return Progress(
-            it, self.iterations, float(self.state.best_value), len(self.history), best_y
+            it, self.iterations, float(s.best_value), len(self.history), best_y, swap, cold
         )
 
     def snapshot(self, it: int) -> dict:
@@ -248,7 +304,7 @@ class _Loop:
         s = self.state
         design = s.feasible_design if self.best_feasible else s.best_design
         value = float(s.feasible_value if self.best_feasible else s.best_value)
-        return {
+        out = {
             "history": self.history,
             "best": {
                 "design": res.design_list(np.asarray(design)),
@@ -259,7 +315,47 @@ class _Loop:
             },
             "first_feasible_iteration": self.history[0]["iteration"] if self.history else None,
             "rollouts": self.rollouts,
+            "method": self.method,
+            "replicas": self.k,
         }
+        if self.method == "pt":
+            out["ladder"] = [float(f"{t:.6g}") for t in np.asarray(s.temperatures).tolist()]
+        return out
+
+
+#: the config entries ``make_annealer`` reads: runs that agree on them (and on the
+#: method and the iteration count) share one kernel and its compiled ask / tell
+KERNEL_KEYS = ("replicas", "t_start", "t_end", "step_start", "step_end", "explore_fraction",
+               "move_prob", "ladder_ratio", "restart_after", "restart_to",
+               "restart_reset_clock", "adapt_ladder", "target_swap", "cmaes_sigma")  # fmt: skip
+
+
+def _compiled(method: str, iterations: int, cfg: dict):
+    """(kernel, jitted ask, jitted tell) of ``make_annealer(method, iterations, cfg)``,
+    reused by later runs with the same settings (seeds of a study, a resume in the same
+    process): the same programs, compiled once."""
+    try:
+        key = (method, int(iterations)) + tuple(
+            (k, type(cfg.get(k)).__name__, cfg.get(k)) for k in KERNEL_KEYS
+        )
+        hash(key)
+    except TypeError:  # an unhashable setting: build it afresh
+        return _build(method, iterations, cfg)
+    if key not in _KERNELS:
+        if len(_KERNELS) >= 32:
+            _KERNELS.pop(next(iter(_KERNELS)))
+        _KERNELS[key] = _build(method, iterations, cfg)
+    return _KERNELS[key]
+
+
+_KERNELS: dict = {}
+
+
+def _build(method, iterations, cfg):
+    import jax
+
+    kernel = make_annealer(method, iterations, cfg)
+    return kernel, jax.jit(kernel.ask), jax.jit(kernel.tell)
 
 
 def _row(it: int, ev: Evaluation, j: int) -> dict:
@@ -295,7 +391,8 @@ class _DeferredInterrupt:
 
 
 class _Bar:
-    """``progress=True``: a tqdm bar showing the best F, or the best Y_d once feasible."""
+    """``progress=True``: a tqdm bar showing the best F, or the best Y_d once feasible,
+    and where the method has them the coldest / best current chain's F and the swap rate."""
 
     def __init__(self, total: int, label: str, initial: int):
         from tqdm.auto import tqdm
@@ -305,9 +402,14 @@ class _Bar:
     def __call__(self, p: Progress):
         self.bar.update(1)
         if p.best_y_d is not None:
-            self.bar.set_postfix(best_Yd=f"{p.best_y_d:.1f} mm", feasible=p.n_feasible)
+            post = dict(best_Yd=f"{p.best_y_d:.1f} mm", feasible=p.n_feasible)
         else:
-            self.bar.set_postfix(best_F=f"{p.best_value:.1f}", feasible=0)
+            post = dict(best_F=f"{p.best_value:.1f}", feasible=0)
+        if p.coldest_value is not None:
+            post["cold_F"] = f"{p.coldest_value:.1f}"
+        if p.swap_acceptance is not None:
+            post["swap"] = f"{p.swap_acceptance:.2f}"
+        self.bar.set_postfix(post)
 
     def close(self):
         self.bar.close()

@@ -1,7 +1,8 @@
 """``python -m mjx_gait.robust``: the package's main job — deterministic SA, robust SA,
 Monte Carlo validation (paper Fig. 1; ``mjx_gait.robust.pipeline``).
 
-    python -m mjx_gait.robust [--quick] [--method sa|pt] [--replicas 8] [--seed 0]
+    python -m mjx_gait.robust [--quick] [--method sa|pt|chains|restarts|cmaes]
+                              [--replicas 8] [--seed 0]
                               [--out runs/robust] [--mc-samples 256]
                               [--iterations 500] [--robust-iterations 1200]
                               [--weights default|paper-eq28] [--sigma 0.01,0.01]

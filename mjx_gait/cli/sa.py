@@ -1,14 +1,17 @@
 """``python -m mjx_gait.sa``: deterministic gait optimisation (paper §3.4–3.5, §4.1).
 
-    python -m mjx_gait.sa [--iterations 500] [--seed 0] [--method sa|pt]
+    python -m mjx_gait.sa [--iterations 500] [--seed 0]
+                          [--method sa|pt|chains|restarts|cmaes]
                           [--replicas 8] [--start paper-initial|FILE] [--out DIR]
                           [--friction 0.1] [--restitution 0.1] [--xml FILE]
                           [--checkpoint-every 25] [--resume DIR]
                           [--no-figures] [--video]
 
 Runs simulated annealing (``--method sa``, one proposal per iteration as in the
-paper) or parallel tempering (``--method pt``: K replicas, K proposals per
-iteration in one batched evaluator call) on F = −Y_d + γP (Eq. 16) at the
+paper) or a batch method, K proposals per iteration in one batched evaluator
+call (``--method pt``: parallel tempering with K replicas; ``chains``: K
+independent SA chains; ``restarts``: K chains restarted on stagnation;
+``cmaes``: CMA-ES with population K) on F = −Y_d + γP (Eq. 16) at the
 nominal floor, records the Tab. 3 history (every iteration at which a new best
 feasible design appears), writes ``DIR/results.json`` and ``DIR/run.json`` and
 prints the table, then Figs. 5–9 as PNG (``--no-figures`` skips them) and, with
