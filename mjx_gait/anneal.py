@@ -1,4 +1,5 @@
-"""Simulated annealing and parallel tempering over bounded gait designs (docs/annealing.md).
+"""Simulated annealing, parallel tempering, K annealing chains and CMA-ES over bounded
+gait designs (docs/annealing.md).
 
 Kernels in the optax/blackjax/evosax style: a factory closes over the
 hyperparameters and returns pure functions; the state is a small NamedTuple;
@@ -321,8 +322,8 @@ def annealing_chains(
       on this model almost every design away from a walking one falls at about
       0.3 s and F is flat there, so a uniform draw is almost surely a faller; and
       on analytic functions (shifted quadratic, 17-d Rastrigin, a quadratic with a
-      flat plateau; K = 8, 32 seeds, docs/annealing.md) the warm start ended lower
-      than the fresh draw on all three.
+      flat plateau; K = 8, 32 seeds, docs/annealing.md) the warm start ended with a
+      lower median best F than the fresh draw on all three.
     - ``"fresh"``: a uniform draw over the box (fixed entries kept) with F = +inf,
       so that the chain's next finite proposal is accepted whatever its value.
 
@@ -493,12 +494,13 @@ def parallel_tempering(
     ln(max_ratio)/(K−1)].  Too many swaps widen the ladder, too few narrow it; on a
     Gaussian energy every pair settles at the target (tests/test_search_methods.py).
     The cap matters on a bounded box: a replica hot enough to sample the box almost
-    uniformly swaps with p ≈ 1 at any spacing, so an uncapped ladder only grows; at
-    hottest/coldest ≤ 100 (the default) the analytic tests ended as low as the fixed
-    ladder or lower, at 10^4 higher.  A slowly decaying gain (exponent 0.3) lets the
-    ladder follow the cooling schedule T(t).  ``PTState.swap_rate`` is the running
-    mean of the offered pairs' p (the mean over the first ``SWAP_WINDOW``
-    iterations, then an exponential mean over about that many).
+    uniformly swaps with p ≈ 1 at any spacing, so an uncapped ladder only grows (on
+    the analytic checks of docs/annealing.md a cap of 10^4 ended higher than the
+    fixed ladder; at 100, the default, about level).  A slowly decaying gain
+    (exponent 0.3) lets the ladder follow the cooling schedule T(t).
+    ``PTState.swap_rate`` is the running mean of the offered pairs' p (the mean over
+    the first ``SWAP_WINDOW`` iterations, then an exponential mean over about that
+    many).
 
     Re-seeding (``restart_after`` = R > 0; 0: never): when the run's best F has not
     strictly decreased for R iterations, replica k is set to the k-th best design
