@@ -198,7 +198,7 @@ def main(argv=None) -> int:
     os.makedirs(args.out, exist_ok=True)
     jobs, rows = [], []
     for name, k in methods:
-        iters = max(1, int(budget // cost[k]))
+        iters = max(1, int(round(budget / cost[k], 6)))  # round first: 262.5 / 0.525 is 499.99...
         for seed in args.seeds:
             job = dict(method=name, k=k, seed=seed, iterations=iters, config=extra)
             path = os.path.join(args.out, f"{name}-k{k}-seed{seed}.json")

@@ -24,10 +24,10 @@ import numpy as np
 from mjx_gait import results as res
 
 DEFAULTS = {
-    "iterations": 500,
+    "iterations": None,  # None: default_iterations(method): 500 for sa, BATCH_ITERATIONS else
     "seed": 0,
-    "method": "sa",
-    "replicas": 8,
+    "method": "restarts",  # the commands' default (benchmarks/search.py; docs/annealing.md)
+    "replicas": 16,  # K, proposals per iteration of the batch methods
     "start": "paper-initial",
     "friction": 0.1,
     "restitution": 0.1,
@@ -58,6 +58,24 @@ DEFAULTS = {
     "cmaes_sigma": 0.3,  # CMA-ES: initial step size sigma0, fraction of each entry's width
 }
 METHODS = ("sa", "pt", "chains", "restarts", "cmaes")
+#: iterations of a batch method by default: at K = 16 the same MJX wall time as the paper's
+#: 500 single-proposal SA iterations on the 2-core CPU (500 x t(1) / t(16) = 500 x 0.525 s /
+#: 2.538 s, measured by benchmarks/search.py; docs/annealing.md)
+BATCH_ITERATIONS = 103
+SA_ITERATIONS = 500  #: the paper's (section 4.1)
+
+
+def default_iterations(method: str) -> int:
+    """Iterations of ``method`` when none are given: ``SA_ITERATIONS`` for sa,
+    ``BATCH_ITERATIONS`` for the batch methods."""
+    return SA_ITERATIONS if method == "sa" else BATCH_ITERATIONS
+
+
+def resolve_iterations(cfg: dict) -> dict:
+    """``cfg`` with ``iterations`` filled in from ``default_iterations`` if None."""
+    if cfg.get("iterations") is None:
+        cfg = dict(cfg, iterations=default_iterations(cfg["method"]))
+    return cfg
 #: the fraction of the run after which ``restart_after=None`` restarts (restarts, pt, cmaes)
 RESTART_FRACTION = 0.25
 
@@ -142,7 +160,7 @@ def run(
     start,
     *,
     method: str = "sa",
-    iterations: int = 500,
+    iterations: int | None = None,
     seed: int = 0,
     config: dict | None = None,
     progress: bool | Callable[[Progress], None] = False,
@@ -160,7 +178,10 @@ def run(
       objective: ``objective(designs (N, 4, 5)) -> Evaluation``; N = 1 for SA,
         K = ``config["replicas"]`` for the batch methods (pt, chains, restarts, cmaes).
       method, iterations, seed, config: the kernel (``make_annealer``) and its
-        schedules; ``config`` entries override ``DEFAULTS``.
+        schedules; ``config`` entries override ``DEFAULTS`` (whose ``replicas`` is K
+        of the batch methods).  ``method`` defaults to the paper's ``"sa"`` here (the
+        commands default to ``DEFAULTS["method"]``); ``iterations=None``:
+        ``default_iterations(method)``.
       progress: a callable receiving a ``Progress`` after every iteration, or
         True for a tqdm bar labelled ``label`` (False: silent).
       checkpoint: called with a snapshot (a dict of the whole run state, see
@@ -170,6 +191,8 @@ def run(
       resume: a snapshot to continue: with the same objective and config the
         result is exactly that of the uninterrupted run.
     """
+    if iterations is None:
+        iterations = default_iterations(method)
     loop = _Loop(objective, np.asarray(start, dtype=float), method, iterations, seed, config)
     if resume is None:
         loop.begin()

@@ -96,8 +96,8 @@ def ev64_short():
 
 
 # ``python -m mjx_gait.robust`` with a tiny budget: shared by the CLI and reliability tests
-ROBUST_TINY = ["--quick", "--iterations", "2", "--robust-iterations", "4", "--mc-samples", "4",
-               "--checkpoint-every", "1"]  # fmt: skip
+ROBUST_TINY = ["--quick", "--method", "sa", "--iterations", "2", "--robust-iterations", "4",
+               "--mc-samples", "4", "--checkpoint-every", "1"]  # fmt: skip
 
 
 def run_module(module, *args, figures=False, **kw):

@@ -19,7 +19,7 @@ from mjx_gait import results as res
 from mjx_gait._mjx import mjx
 from mjx_gait.rollout import FLOOR, Parameter, put_model
 
-SA_ARGS = ["--iterations", "12", "--seed", "4", "--checkpoint-every", "2"]
+SA_ARGS = ["--method", "sa", "--iterations", "12", "--seed", "4", "--checkpoint-every", "2"]
 
 
 def _start(module, *args):

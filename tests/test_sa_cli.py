@@ -21,7 +21,7 @@ def run_cli(*args, cwd=None):
 @pytest.fixture(scope="module")
 def short_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("sa")
-    proc = run_cli("--iterations", "3", "--seed", "1", "--out", str(out))
+    proc = run_cli("--method", "sa", "--iterations", "3", "--seed", "1", "--out", str(out))
     return out, proc
 
 

@@ -553,8 +553,11 @@ def test_sigkill_then_resume_equals_the_uninterrupted_run(tmp_path, straight_run
 
 def test_config_checks_and_method_defaults():
     assert search.METHODS == ("sa", "pt", "chains", "restarts", "cmaes")
-    assert search.DEFAULTS["method"] == "sa"
     d = dict(search.DEFAULTS)
+    # iterations=None: the method's default (the paper's 500 for sa, the batch budget else)
+    assert search.resolve_iterations(dict(d, method="sa"))["iterations"] == 500
+    assert search.resolve_iterations(dict(d, method="pt"))["iterations"] == search.BATCH_ITERATIONS
+    assert search.resolve_iterations(dict(d, method="pt", iterations=7))["iterations"] == 7
     assert search.restart_after("chains", 100, d) == 0
     assert [search.restart_after(m, 100, d) for m in ("restarts", "pt", "cmaes")] == [25] * 3
     assert search.restart_after("restarts", 2, d) == 1

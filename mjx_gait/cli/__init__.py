@@ -111,25 +111,27 @@ CONFIG_OPTIONS = ("iterations", "seed", "method", "replicas", "start", "friction
 
 
 def add_run_args(
-    p: argparse.ArgumentParser, iterations_default: int, engine_help: str | None = None
+    p: argparse.ArgumentParser, engine_help: str | None = None
 ) -> None:
     """The options shared by ``python -m mjx_gait.sa`` and ``.robust``."""
-    from mjx_gait.search import METHODS
+    from mjx_gait.search import BATCH_ITERATIONS, DEFAULTS, METHODS, SA_ITERATIONS
 
     p.add_argument(
         "--iterations", type=positive_int, default=None,
-        help=f"iterations of the deterministic search (default {iterations_default}, the paper's)",
+        help=f"iterations of the deterministic search (default {SA_ITERATIONS} for --method sa, "
+        f"{BATCH_ITERATIONS} for the batch methods)",
     )  # fmt: skip
     p.add_argument("--seed", type=int, default=None, help="PRNG seed (default 0)")
     p.add_argument(
         "--method", choices=METHODS, default=None,
-        help="sa: the paper's one-proposal SA (default); pt: parallel tempering; chains: K "
-        "independent SA chains; restarts: K chains restarted on stagnation; cmaes: CMA-ES",
+        help=f"restarts: K SA chains in one batch, a stagnating chain restarted from the best "
+        f"other one (default: {DEFAULTS['method']}); sa: the paper's one-proposal SA; pt: "
+        "parallel tempering; chains: K independent SA chains; cmaes: CMA-ES",
     )  # fmt: skip
     p.add_argument(
         "--replicas", type=positive_int, default=None,
         help="K, the proposals per iteration of every batch method (pt, chains, restarts, "
-        "cmaes; >= 2 for pt), default 8",
+        f"cmaes; >= 2 for pt), default {DEFAULTS['replicas']}",
     )  # fmt: skip
     p.add_argument(
         "--start", default=None,
@@ -183,8 +185,10 @@ def resolve(defaults: dict, given: dict, args, kind: str, prog: str):
     """
     from mjx_gait import checkpoint as ckpt
 
+    from mjx_gait.search import resolve_iterations
+
     if args.resume is None:
-        return dict(defaults, **given), None
+        return resolve_iterations(dict(defaults, **given)), None
     if args.out and os.path.abspath(args.out) != os.path.abspath(args.resume):
         raise ValueError(f"--resume {args.resume} writes there; drop --out {args.out}")
     path = os.path.join(args.resume, ckpt.FILENAME)
@@ -199,7 +203,7 @@ def resolve(defaults: dict, given: dict, args, kind: str, prog: str):
             f"{args.resume}: the checkpoint is of python -m mjx_gait.{meta.get('kind')}, "
             f"not of {prog}"
         )
-    stored = dict(defaults, **meta["config"])
+    stored = resolve_iterations(dict(defaults, **meta["config"]))
     diff = ckpt.config_differences({k: stored.get(k) for k in given}, given)
     if diff:
         raise ValueError("cannot resume with different options: " + "; ".join(diff))

@@ -69,7 +69,7 @@ def parse_args(argv):
         help="sigma of friction,restitution (>= 0 each, default 0.01,0.01)",
     )  # fmt: skip
     add_run_args(
-        p, robust.DEFAULTS["iterations"],
+        p,
         "engine of the Monte Carlo validation: jax (MJX, the default) or c (C MuJoCo, "
         "float64); both annealing stages and FOSM always run in MJX",
     )  # fmt: skip

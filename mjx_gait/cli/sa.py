@@ -51,7 +51,7 @@ KIND = "sa"
 def parse_args(argv):
     p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument("--out", default=None, help="output folder (default runs/sa)")
-    add_run_args(p, search.DEFAULTS["iterations"])
+    add_run_args(p)
     args = p.parse_args(argv)
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
         p.error("--replicas must be >= 2 for --method pt")

@@ -5,8 +5,10 @@ Monte Carlo validation (paper Fig. 1; docs/annealing.md, docs/robust.md).
 results document; the command ``python -m mjx_gait.robust`` (``mjx_gait.cli.robust``)
 calls it and writes the files.  The stages:
 
-1. Deterministic SA (500 iterations) from ``paper-initial`` on F = −Y_d + γP
-   at the nominal floor (μ_1, μ_2) = (0.1, 0.1).
+1. The deterministic search from ``paper-initial`` on F = −Y_d + γP at the nominal
+   floor (μ_1, μ_2) = (0.1, 0.1): by default ``restarts`` (16 SA chains in one batch
+   for 103 iterations, the MJX wall time of the paper's 500 single-proposal SA
+   iterations; ``method="sa"`` for the paper's; docs/annealing.md).
 2. If it found a feasible design: robust SA (1200 iterations) from its best on
    F = −f + γP, f = μ_Yd − σ²_Yd (Eq. 28 with the variance penalised; preset
    ``paper-eq28`` adds it as printed), the 3σ constraints of docs/robust.md and h_1 at
@@ -37,7 +39,10 @@ from mjx_gait import results as res
 from mjx_gait import search
 
 DEFAULTS = {
-    "iterations": 500,  # deterministic SA (paper §4.1)
+    # deterministic stage: search.DEFAULTS' method (restarts, K = 16) for
+    # search.default_iterations(method) iterations (103; 500 for --method sa, the paper's)
+    "iterations": None,
+    "robust_method": "sa",  # the robust stage: the paper's one-proposal SA (docs/robust.md)
     "robust_iterations": 1200,  # robust SA (paper §4.2)
     "mc_samples": 256,
     "mc_seed": 2024,  # seed of the Monte Carlo floor samples (common to both designs)
@@ -304,8 +309,9 @@ def pipeline(
         rob = search.run(
             rob_obj, np.asarray(det["best"]["design"]),
             iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
-            config=robust_config(cfg), label="robust " + cfg["method"].upper(),
-            checkpoint=checkpoint("robust", det), resume=snap0, **common,
+            config=robust_config(cfg), label="robust " + cfg["robust_method"].upper(),
+            checkpoint=checkpoint("robust", det), resume=snap0,
+            **dict(common, method=cfg["robust_method"]),
         )  # fmt: skip
         walls["robust_s"] = round(time.perf_counter() - t1, 2)
         echo(format_robust_history(rob["history"]))
@@ -355,7 +361,7 @@ def config(quick: bool = False, **overrides) -> dict:
         cfg["friction"], cfg["restitution"] = (float(v) for v in cfg["mean"])
     else:
         cfg["mean"] = [cfg["friction"], cfg["restitution"]]
-    return cfg
+    return search.resolve_iterations(cfg)
 
 
 def summary(doc: dict, walls: dict) -> str:
