@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import mjx_gait as mg
+from mjx_gait import search
 from mjx_gait import results as res
 
 
@@ -65,7 +66,11 @@ def test_engine_c_runs_the_search_in_c_mujoco(tmp_path):
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "results.json").read_text())
     run = json.loads((tmp_path / "run.json").read_text())
-    assert doc["config"]["engine"] == "c" and doc["rollouts"] == 4
+    assert doc["config"]["engine"] == "c"
+    # the default search (restarts, K chains): the start, then K proposals per iteration
+    k = search.DEFAULTS["replicas"]
+    assert doc["method"] == search.DEFAULTS["method"] == "restarts" and doc["replicas"] == k
+    assert doc["rollouts"] == 1 + 3 * k
     assert (run["devices"], run["chunk"]) == (1, None)  # the C engine's layout, not MJX's
     best = doc["best"]
     ref = mg.simulate_reference(np.asarray(best["design"]), friction=0.1, restitution=0.1)
