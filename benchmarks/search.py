@@ -23,8 +23,9 @@ same *MJX wall time*, not the same number of rollouts:
 
 The searches themselves run on the C engine (``make_evaluator(engine="c")``,
 one thread per worker process, ``--workers`` processes, fallers stopped after
-a 0.6 s probe: ``early_stop=True``, bit for bit the same values), which gives the same
-values as MJX to well under a millimetre on these designs (tests/test_engine_c.py)
+a 0.6 s probe: ``early_stop=True``, bit for bit the same values), which agrees with
+MJX within 2 mm / 0.5 deg on the 16 designs x 4 floors of tests/test_engine_c.py
+(chaotic gaits can drift further)
 and is several times faster per rollout here; the C wall time of each run is
 reported too.  Confirm the chosen default on MJX itself with ``python -m
 mjx_gait.sa --seed S``.
@@ -63,8 +64,8 @@ out = {}
 for k in [int(a) for a in sys.argv[1:]]:
     n_fall = max(1, k // 2)
     fall = P["paper-initial"] + 0.5 * (mg.UPPER - mg.LOWER) * mg.FREE * rng.standard_normal((n_fall, 4, 5))
-    walk = np.stack([P["mjx-sa0"] * (0.6 + 0.4 * rng.random()) for _ in range(k - n_fall)] or [P["mjx-sa0"]])[: k - n_fall]
-    d = np.clip(np.concatenate([fall, walk]) if k > 1 else fall, mg.LOWER, mg.UPPER)
+    walk = [P["mjx-sa0"] * (0.6 + 0.4 * rng.random()) for _ in range(k - n_fall)]
+    d = np.clip(np.concatenate([fall, np.reshape(walk, (-1, 4, 5))]), mg.LOWER, mg.UPPER)
     jax.block_until_ready(ev(d, [0.1, 0.1]))  # compile
     best = float("inf")
     for _ in range(3):

@@ -148,8 +148,8 @@ class CEvaluator:
         first and stop those that have fallen by then; the others run again from
         the start.  The values are those of the default run, bit for bit (a fallen
         rollout's outputs are those of its last good state); a search that
-        proposes many early fallers runs several times faster, a batch of walkers
-        pays 12.5 % more.
+        proposes many early fallers simulates far fewer steps, a batch of walkers
+        12.5 % more (the probe).
     """
 
     engine = ENGINE
