@@ -282,13 +282,18 @@ def check_out_dir(path: str) -> str:
 
 def outcome_dict(o) -> dict:
     """One outcome (a mapping of y_d, x_d, r_d, z_h, n_s scalars, and optionally
-    their σ as sigma_y_d, ...) as plain JSON numbers; an infinite σ becomes null."""
+    their σ as sigma_y_d, ..., and a sampled estimate's feasible_fraction,
+    feasible_lower, standing_fraction and floors) as plain JSON numbers; an infinite
+    σ becomes null."""
     d = {k: round(float(o[k]), 4) for k in ("y_d", "x_d", "r_d", "z_h")}
     d["n_s"] = int(o["n_s"])
-    for k in ("sigma_y_d", "sigma_x_d", "sigma_r_d", "sigma_z_h"):
+    for k in ("sigma_y_d", "sigma_x_d", "sigma_r_d", "sigma_z_h", "feasible_fraction",
+              "feasible_lower", "standing_fraction"):  # fmt: skip
         if k in o:
             v = float(o[k])
             d[k] = round(v, 4) if math.isfinite(v) else None
+    if "floors" in o:
+        d["floors"] = int(o["floors"])
     return d
 
 

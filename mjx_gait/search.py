@@ -76,6 +76,8 @@ def resolve_iterations(cfg: dict) -> dict:
     if cfg.get("iterations") is None:
         cfg = dict(cfg, iterations=default_iterations(cfg["method"]))
     return cfg
+
+
 #: the fraction of the run after which ``restart_after=None`` restarts (restarts, pt, cmaes)
 RESTART_FRACTION = 0.25
 
@@ -232,10 +234,17 @@ class _Loop:
         self.batch = method != "sa"  # K proposals per iteration, one objective call
         self.k = int(self.cfg["replicas"]) if self.batch else 1
 
+    def _stage(self, it: int):
+        """The objective's floor-set stage at iteration ``it`` (None: it has none)."""
+        stage_of = getattr(self.objective, "stage_of", None)
+        return None if stage_of is None else int(stage_of(it))
+
     def begin(self):
         import jax
         import jax.numpy as jnp
 
+        if self._stage(0) is not None:
+            self.objective.renew(self._stage(0))
         first = self.objective(self.start[None])
         self.state = self.kernel.init(jnp.asarray(self.start), first.value[0], first.feasible[0])
         self.key = jax.random.key(self.seed)
@@ -268,11 +277,66 @@ class _Loop:
         self.best_feasible = bool(snap["best_feasible"])
         self.best_iteration = int(snap["best_iteration"])
         self.rollouts, self.done = int(snap["rollouts"]), int(snap["iteration"])
+        if self._stage(self.done) is not None:
+            self.objective.renew(self._stage(self.done))
+
+    def rescore(self):
+        """After the objective's floor set is renewed: the kernel's current designs and
+        its bests get their F on the new set, so proposals and incumbents are compared on
+        the same floors.  A best feasible design that is not feasible on the new set
+        keeps its place in the history (it was on its own set) but any feasible
+        proposal now replaces it (its F becomes +inf)."""
+        import jax.numpy as jnp
+
+        s = self.state
+        if not hasattr(s, "best_value") or self.method == "cmaes":
+            raise ValueError(
+                f"floor renewal supports sa, chains, restarts and pt, not {self.method}"
+            )
+        if self.batch:
+            cur = self.objective(np.asarray(s.designs))
+            inc = self.objective(
+                np.stack(
+                    [np.asarray(s.best_design), np.asarray(s.feasible_design)]  # fmt: skip
+                    + [np.asarray(s.best_design)] * (self.k - 2)
+                )
+            )
+            n = self.k + 2
+        else:
+            cur = self.objective(np.asarray(s.design)[None])
+            inc = self.objective(np.stack([np.asarray(s.best_design),
+                                           np.asarray(s.feasible_design)]))  # fmt: skip
+            n = 3
+        best_v, feas_v, feas_ok = float(inc.value[0]), float(inc.value[1]), bool(inc.feasible[1])
+        values = np.asarray(cur.value, float)
+        had_feasible = np.isfinite(float(s.feasible_value))
+        best = min(best_v, float(np.min(values)))
+        feasible = feas_v if had_feasible and feas_ok else np.inf
+        fields = dict(
+            best_value=jnp.asarray(best, s.best_value.dtype),
+            feasible_value=jnp.asarray(feasible, s.feasible_value.dtype),
+        )
+        if self.batch:
+            fields["values"] = jnp.asarray(values, s.values.dtype)
+            if hasattr(s, "chain_best"):
+                fields["chain_best"] = jnp.asarray(values, s.chain_best.dtype)
+        else:
+            fields["value"] = jnp.asarray(values[0], s.value.dtype)
+        if best_v > float(np.min(values)):  # a current design is now the best on this set
+            i = int(np.argmin(values))
+            d = np.asarray(s.designs)[i] if self.batch else np.asarray(s.design)
+            fields["best_design"] = jnp.asarray(d, s.best_design.dtype)
+        self.state = s._replace(**fields)
+        self.rollouts += n
 
     def step(self, it: int):
         import jax
         import jax.numpy as jnp
 
+        stage = self._stage(it)
+        if stage is not None and stage != self._stage(it - 1):
+            self.objective.renew(stage)
+            self.rescore()
         self.key, k1, k2 = jax.random.split(self.key, 3)
         x = np.asarray(self.ask(k1, self.state))
         xs = x if self.batch else x[None]

@@ -366,3 +366,182 @@ def monte_carlo(
         values=vals,
         n_s=np.asarray(out.n_s),
     )
+
+
+# ------------------------------------------------------------------ sampled and sigma-point
+#
+# The estimators of the robust stage (issue 16; docs/robust.md "Estimators"): every design
+# runs on the same set of P floors in ONE evaluator call (B × P rollouts), and the
+# statistics are the sample moments of each output, the standing fraction and the
+# feasible fraction with a one-sided lower confidence bound.  Unlike FOSM (Eq. 36), they
+# see a V-shaped response (zero slope at the nominal floor) and falls.
+
+ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators
+CONFIDENCE = 0.95  #: one-sided confidence of the feasible fraction's lower bound
+
+
+class Estimate(NamedTuple):
+    """A sampled (or sigma-point) estimate for B designs on P common floors.
+
+    Fields:
+      mean, std: (B,) each output's weighted mean and standard deviation over the P
+        floors (fallen and infeasible floors count; sample std with ddof = 1).
+      standing_fraction: (B,) weighted share of floors with N_s = 240.
+      feasible_fraction: (B,) weighted share of floors meeting every constraint
+        (|X_d| ≤ 30 mm, |R_d| ≤ 5°, Z_h ≥ 200 mm, N_s = 240).
+      feasible_lower: (B,) one-sided Wilson lower bound of the feasible probability at
+        ``confidence`` (sample); for sigma points, which are not a random sample, the
+        weighted fraction itself.
+      n: P, floors per design.
+      points: (P, n_params) the floors (common to every design).
+      weights: (P,) the floors' weights (1/P for samples).
+      values: (B, P) each output on every floor; n_s: (B, P).
+      method: "sample", "sigma-ut" or "sigma-gh".
+    """
+
+    mean: Outputs
+    std: Outputs
+    standing_fraction: np.ndarray
+    feasible_fraction: np.ndarray
+    feasible_lower: np.ndarray
+    n: int
+    points: np.ndarray
+    weights: np.ndarray
+    values: Outputs
+    n_s: np.ndarray
+    method: str
+
+
+def wilson_lower(k, n, confidence: float = CONFIDENCE):
+    """One-sided Wilson score lower bound of a binomial proportion: k successes of n
+    trials (arrays broadcast), at ``confidence`` (the two-sided Wilson interval at
+    level 2·confidence − 1 has the same lower end)."""
+    from scipy.stats import norm
+
+    if not 0.5 <= confidence < 1:
+        raise ValueError(f"confidence must be in [0.5, 1), got {confidence}")
+    k, n = np.asarray(k, float), np.asarray(n, float)
+    if np.any(n < 1) or np.any(k < 0) or np.any(k > n):
+        raise ValueError("wilson_lower needs 0 <= k <= n and n >= 1")
+    z = norm.ppf(confidence)
+    p = k / n
+    centre = p + z * z / (2 * n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return np.clip((centre - half) / (1 + z * z / n), 0.0, 1.0)
+
+
+def qmc_floors(n: int, mean, sigma, seed: int = 0, params=None) -> np.ndarray:
+    """``n`` quasi-random floors u ~ N(mean, diag σ²), (n, n_params): a scrambled Sobol
+    sequence (``scipy.stats.qmc``, seeded by ``seed``) through the normal quantile.
+
+    Floors outside the valid range of ``params`` (friction ≤ 0, restitution outside
+    (0, 1)) are replaced by the next points of the same sequence, so the distribution is
+    the normal truncated to the valid range (never needed at the paper's 0.1 ± 0.01,
+    10 σ from a bound).  A power of two keeps the Sobol balance properties.
+    """
+    from scipy.stats import norm, qmc
+
+    if int(n) != n or n < 1:
+        raise ValueError(f"floors must be a whole number >= 1, got {n}")
+    mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
+    gen = qmc.Sobol(d=mean.size, scramble=True, seed=np.random.default_rng(seed))
+    checked = [(i, p) for i, p in enumerate(params or ()) if p.check is not None]
+    out = np.empty((0, mean.size))
+    for _ in range(MAX_REDRAWS):
+        m = int(n) - len(out)
+        draw = gen.random(max(m, 1))[:m]
+        u = mean + sigma * norm.ppf(np.clip(draw, 1e-12, 1 - 1e-12))
+        ok = np.ones(len(u), bool)
+        for i, p in checked:
+            ok &= _valid(p, u[:, i])
+        out = np.concatenate([out, u[ok]])
+        if len(out) == n:
+            return out
+    raise ValueError(
+        f"qmc_floors: too few valid floors after {MAX_REDRAWS} rounds: sigma {sigma.tolist()} "
+        f"is too wide for mean {mean.tolist()} (parameter units)"
+    )
+
+
+def sigma_points(mean, sigma, rule: str = "ut") -> tuple[np.ndarray, np.ndarray]:
+    """Deterministic floors and weights that integrate N(mean, diag σ²) exactly up to
+    degree 3 (``"ut"``: the unscented transform, 2n + 1 points at mean ± √(n + κ) σ_j e_j
+    with κ = max(3 − n, 0), weights κ/(n + κ) and 1/(2(n + κ))) or degree 5 per axis
+    (``"gh"``: the 3ⁿ tensor grid of 3-point Gauss–Hermite, nodes 0, ±√3 σ_j with
+    weights 2/3, 1/6, 1/6).  Returns ``(points (P, n), weights (P,))``, weights summing to 1.
+    For one parameter both are the same 3 points."""
+    mean, sigma = np.asarray(mean, float).reshape(-1), np.asarray(sigma, float).reshape(-1)
+    n = mean.size
+    if rule == "ut":
+        kappa = max(3.0 - n, 0.0)
+        c = np.sqrt(n + kappa)
+        eye = np.diag(c * sigma)
+        pts = np.concatenate([mean[None], mean + eye, mean - eye])
+        w = np.full(2 * n + 1, 1.0 / (2 * (n + kappa)))
+        w[0] = kappa / (n + kappa)
+        return pts, w
+    if rule == "gh":
+        nodes, w1 = np.array([0.0, np.sqrt(3.0), -np.sqrt(3.0)]), np.array([4.0, 1.0, 1.0]) / 6
+        grid = np.stack(np.meshgrid(*[nodes] * n, indexing="ij"), -1).reshape(-1, n)
+        wg = np.prod(np.stack(np.meshgrid(*[w1] * n, indexing="ij"), -1).reshape(-1, n), 1)
+        return mean + grid * sigma, wg
+    raise ValueError(f"rule must be 'ut' or 'gh', got {rule!r}")
+
+
+def estimate_from(out, points, weights=None, n_steps: int = 240, *,
+                  confidence: float = CONFIDENCE, method: str = "sample") -> Estimate:  # fmt: skip
+    """The statistics of ``Estimate`` from outcomes with (B, P) leaves on ``points``.
+
+    ``weights`` None: a random (or quasi-random) sample, equal weights, ddof-1 std and a
+    Wilson lower bound; otherwise quadrature weights (sigma points): weighted moments
+    and the weighted feasible fraction as its own "bound"."""
+    pts = np.asarray(points, float)
+    vals = Outputs(*(np.asarray(getattr(out, k), dtype=float) for k in OUTPUTS))
+    b, p = vals.y_d.shape
+    n_s = np.asarray(out.n_s)
+    ok = np.asarray(obj.feasible(out, n_steps), bool)
+    standing = n_s == n_steps
+    if weights is None:
+        w = np.full(p, 1.0 / p)
+        ddof = 1 if p > 1 else 0
+        mean = Outputs(*(v.mean(axis=1) for v in vals))
+        std = Outputs(*(v.std(axis=1, ddof=ddof) for v in vals))
+        frac = ok.mean(axis=1)
+        lower = wilson_lower(ok.sum(axis=1), p, confidence)
+    else:
+        w = np.asarray(weights, float)
+        mean = Outputs(*(v @ w for v in vals))
+        std = Outputs(*(np.sqrt(np.maximum((v - m[:, None]) ** 2 @ w, 0.0))
+                        for v, m in zip(vals, mean, strict=True)))  # fmt: skip
+        frac = ok.astype(float) @ w
+        lower = frac
+    return Estimate(
+        mean=mean, std=std, standing_fraction=standing.astype(float) @ w,
+        feasible_fraction=frac, feasible_lower=np.asarray(lower, float), n=p, points=pts,
+        weights=w, values=vals, n_s=n_s, method=method,
+    )  # fmt: skip
+
+
+def sample_estimate(designs, floors, *, evaluator: Evaluator | None = None,
+                    confidence: float = CONFIDENCE) -> Estimate:  # fmt: skip
+    """Every design on every one of the common ``floors`` (P, n_params) in one evaluator
+    call (B × P rollouts) → ``Estimate`` (sample moments, Wilson bound).  Draw the floors
+    with ``qmc_floors`` (or ``sample_parameters``); any number of parameters works."""
+    ev = evaluator or default_evaluator()
+    pts = np.asarray(floors, float)
+    if pts.ndim != 2 or pts.shape[1] != ev.n_params:
+        raise ValueError(f"floors must be (P, {ev.n_params}), got shape {pts.shape}")
+    out = ev(designs, pts[None])
+    out = jax.tree_util.tree_map(np.asarray, out)
+    return estimate_from(out, pts, None, ev.n_output_steps, confidence=confidence)
+
+
+def sigma_point_estimate(designs, mean=None, sigma=None, rule: str = "ut", *,
+                         evaluator: Evaluator | None = None) -> Estimate:  # fmt: skip
+    """``sigma_points`` of N(mean, diag σ²) (defaults as ``fosm``) for every design in
+    one evaluator call → ``Estimate`` with quadrature-weighted moments."""
+    ev = evaluator or default_evaluator()
+    u, s = _mean_sigma(ev, mean, sigma)
+    pts, w = sigma_points(u, s, rule)
+    out = jax.tree_util.tree_map(np.asarray, ev(designs, pts[None]))
+    return estimate_from(out, pts, w, ev.n_output_steps, method=f"sigma-{rule}")

@@ -31,8 +31,15 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     rob = doc["robust"]["best"]
     assert np.asarray(rob["design"]).shape == (4, 5)
     assert {"y_d", "sigma_y_d", "sigma_x_d", "sigma_r_d", "sigma_z_h", "n_s"} <= set(rob["outcome"])
+    # the estimator, P and the floor seeds are recorded (--quick: 8 floors, renewed every 5)
+    r = doc["robust"]
+    assert r["estimator"] == "sample" and r["floors"] == 8 and r["screen"] == 4
+    assert len(r["floor_seeds"]) == 1 and r["target"] == 0.95  # 4 iterations: one set
+    assert {"feasible_fraction", "feasible_lower", "floors"} <= set(rob["outcome"])
     v = doc["validation"]
-    assert v["samples"] == 4
+    assert v["samples"] == 4 and v["floor_seed"] not in r["floor_seeds"]
+    lo, hi = v["designs"]["deterministic"]["feasible_interval_95"]
+    assert 0.0 <= lo <= v["designs"]["deterministic"]["feasible_fraction"] <= hi <= 1.0
     row = v["designs"]["deterministic"]["outputs"]["y_d"]
     assert {"fosm_mean", "fosm_std", "mc_mean", "mc_std", "mc_over_fosm_std"} <= set(row)
     assert 0.0 <= v["designs"]["deterministic"]["feasible_fraction"] <= 1.0
@@ -91,3 +98,18 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
     assert list(doc["validation"]["designs"]) == ["deterministic"]
     assert "robust stage skipped" in proc.stdout
     assert not list(tmp_path.glob("*.png"))  # run_module passes --no-figures
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--target", "1.5"], "argument --target: must be in (0, 1), got 1.5"),
+        (["--floors", "1"], "need floors >= 2"),
+        (["--estimator", "mc"], "argument --estimator: invalid choice"),
+    ],
+)
+def test_bad_estimator_options_get_one_line(tmp_path, args, message):
+    proc = run_cli(*args, "--out", str(tmp_path / "x"))
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x" / "results.json").exists()

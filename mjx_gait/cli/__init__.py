@@ -184,7 +184,6 @@ def resolve(defaults: dict, given: dict, args, kind: str, prog: str):
     must equal the stored one (``ValueError`` naming ``key: old -> new``).
     """
     from mjx_gait import checkpoint as ckpt
-
     from mjx_gait.search import resolve_iterations
 
     if args.resume is None:

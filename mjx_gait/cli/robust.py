@@ -45,7 +45,21 @@ from mjx_gait.cli.sa import prepare
 
 PROG = "python -m mjx_gait.robust"
 KIND = "robust"
-ROBUST_OPTIONS = CONFIG_OPTIONS + ("robust_iterations", "mc_samples", "weights", "sigma")
+ROBUST_OPTIONS = CONFIG_OPTIONS + ("robust_iterations", "mc_samples", "weights", "sigma",
+                                   "estimator", "floors", "target")  # fmt: skip
+
+
+def probability(text: str) -> float:
+    """argparse type: a number strictly between 0 and 1."""
+    import argparse
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not 0 < v < 1:
+        raise argparse.ArgumentTypeError(f"must be in (0, 1), got {text}")
+    return v
 
 
 def parse_args(argv):
@@ -65,13 +79,28 @@ def parse_args(argv):
         help="Eq. 28 weights — default: penalise sigma^2 of Y_d; paper-eq28: add it as printed",
     )  # fmt: skip
     p.add_argument(
+        "--estimator", choices=("sample", "sigma", "fosm"), default=None,
+        help="the robust stage's spread estimator: sample (P floors per proposal, chance "
+        "constraint; default), sigma (sigma points) or fosm (the paper's Eq. 36)",
+    )  # fmt: skip
+    p.add_argument(
+        "--floors", type=positive_int, default=None,
+        help=f"P, floors per proposal of --estimator sample (default {robust.DEFAULTS['floors']})",
+    )  # fmt: skip
+    p.add_argument(
+        "--target", type=probability, default=None,
+        help="chance constraint: lower bound of P(feasible) >= this (default "
+        f"{robust.DEFAULTS['target']})",
+    )  # fmt: skip
+    p.add_argument(
         "--sigma", type=nonnegative_pair, default=None,
         help="sigma of friction,restitution (>= 0 each, default 0.01,0.01)",
     )  # fmt: skip
     add_run_args(
         p,
-        "engine of the Monte Carlo validation: jax (MJX, the default) or c (C MuJoCo, "
-        "float64); both annealing stages and FOSM always run in MJX",
+        "engine of the value-only work (the deterministic stage, a sample or sigma robust "
+        "stage, the Monte Carlo validation): jax (MJX, the default) or c (C MuJoCo, "
+        "float64); FOSM always runs in MJX",
     )  # fmt: skip
     args = p.parse_args(argv)
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
@@ -94,7 +123,9 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     out_dir = args.out or args.resume or "runs/robust"
     try:
-        cfg, stored = resolve(robust.config(), given_config(args), args, KIND, PROG)
+        cfg, stored = resolve(robust.config(complete=False), given_config(args), args, KIND,
+                              PROG)  # fmt: skip
+        cfg = robust.complete_config(cfg)
         cfg["mean"] = [cfg["friction"], cfg["restitution"]]  # U's mean is the nominal floor
         start, source, model = prepare(cfg, out_dir)
     except ValueError as exc:
@@ -108,7 +139,7 @@ def main(argv=None) -> int:
     if cfg["engine"] == "c":
         from mjx_gait.evaluator import make_evaluator
 
-        mc_evaluate = make_evaluator(model, engine="c")
+        mc_evaluate = make_evaluator(model, engine="c", early_stop=True)
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
     resume = (meta0, search.snapshot_from(*stored)) if stored else None
 

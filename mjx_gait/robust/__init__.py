@@ -43,9 +43,20 @@ DEFAULTS = {
     # search.default_iterations(method) iterations (103; 500 for --method sa, the paper's)
     "iterations": None,
     "robust_method": "sa",  # the robust stage: the paper's one-proposal SA (docs/robust.md)
-    "robust_iterations": 1200,  # robust SA (paper §4.2)
-    "mc_samples": 256,
-    "mc_seed": 2024,  # seed of the Monte Carlo floor samples (common to both designs)
+    # the robust stage's estimator (docs/robust.md "Estimators"): "sample" (P floors per
+    # proposal, chance constraint), "sigma" (sigma points) or "fosm" (the paper's Eq. 36)
+    "estimator": "sample",
+    "robust_iterations": None,  # None: ROBUST_ITERATIONS[estimator]
+    "floors": 64,  # P, floors per proposal of the sample estimator
+    "screen": 16,  # ... of which a proposal runs min(screen, floors) first, the rest only
+    # if it is feasible on all of them
+    "renew_every": 25,  # [iterations] a fresh floor set every this many (0: never)
+    "target": 0.95,  # chance constraint: lower bound of P(feasible) >= target
+    "confidence": 0.95,  # one-sided confidence of that lower bound (Wilson)
+    "chance_weight": 500.0,  # [mm per unit of probability] penalty of a shortfall
+    "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
+    "mc_samples": 1024,  # validation floors, from a stream the optimizer never sees
+    "mc_seed": 2024,  # seed of the validation floors (common to both designs)
     "mean": [0.1, 0.1],  # U = (friction, restitution), nominal (--friction, --restitution)
     "sigma": [0.01, 0.01],  # σ_u (docs/model.md)
     "weights": "default",  # or "paper-eq28"
@@ -57,7 +68,18 @@ DEFAULTS = {
     "robust_step_end": 0.01,
     "robust_explore_fraction": 0.0,
 }
-QUICK = {"iterations": 10, "robust_iterations": 10, "mc_samples": 16, "start": "mjx-sa0"}
+QUICK = {
+    "iterations": 10,
+    "robust_iterations": 10,
+    "mc_samples": 16,
+    "start": "mjx-sa0",
+    "floors": 8,
+    "screen": 4,
+    "renew_every": 5,
+}
+#: robust iterations by estimator when none are given (the pipeline's 30-minute budget on
+#: the 2-core CPU for sample; the paper's 1200 for fosm; docs/robust.md)
+ROBUST_ITERATIONS = {"sample": 150, "sigma": 400, "fosm": 1200}
 
 
 # ---------------------------------------------------------------- objective
@@ -87,6 +109,186 @@ def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.
     return f
 
 
+#: seed streams (numpy SeedSequence entropy) of the floors: the optimizer's and the
+#: validation's never overlap
+OPTIMIZER_STREAM, VALIDATION_STREAM = 16001, 16002
+
+
+def floor_seed(stream: int, seed: int, index: int = 0) -> int:
+    """A 32-bit seed for floor set ``index`` of run ``seed`` in ``stream``."""
+    ss = np.random.SeedSequence([int(stream), int(seed), int(index)])
+    return int(ss.generate_state(1)[0])
+
+
+class SampledObjective:
+    """The robust F of designs (N, 4, 5) by a sampled or sigma-point estimator
+    (docs/robust.md "Estimators"): every design on the same floors in one evaluator call.
+
+    F = −μ_Yd + γ Σ_j max(g_j, 0) + w_c · max(0, target − L), where the g_j are the
+    paper's bands from the same samples (|μ_Xd| + 3σ_Xd ≤ 30 mm, |μ_Rd| + 3σ_Rd ≤ 5°,
+    μ_Zh − 3σ_Zh ≥ 200 mm), L the one-sided lower confidence bound of P(feasible)
+    (falls and infeasible floors count) and w_c = ``chance_weight`` [mm per unit of
+    probability].  A design is robust-feasible when every g_j ≤ 0 and L ≥ target.
+
+    ``estimator="sample"``: P = ``floors`` quasi-random normal floors (``qmc_floors``),
+    renewed every ``renew_every`` iterations (``stage_of`` / ``renew``, called by
+    ``search.run``, which then re-scores its current and best designs on the new set).
+    A design is first run on the first ``screen`` floors; only if it is feasible on all
+    of them does it run on the rest (a design that fails one of 16 floors cannot reach
+    L ≥ 0.95 at any P ≤ 64, and its F already carries the penalty).
+    ``estimator="sigma"``: the fixed ``sigma_points`` (``sigma_rule`` "ut": 2n + 1, "gh": 3ⁿ).
+    """
+
+    def __init__(self, evaluate, cfg: dict):
+        from mjx_gait import objective as obj
+        from mjx_gait import uncertainty as unc
+
+        self.ev, self.unc, self.obj = evaluate, unc, obj
+        self.estimator = cfg["estimator"]
+        self.mean = np.asarray(cfg["mean"], float)
+        self.sigma = np.asarray(cfg["sigma"], float)
+        self.gamma, self.k = float(cfg["gamma"]), float(obj.K_SIGMA)
+        self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
+        self.confidence = float(cfg["confidence"])
+        self.seed, self.every = int(cfg["seed"]), int(cfg["renew_every"])
+        self.n_floors = int(cfg["floors"])
+        self.screen = min(int(cfg["screen"]), self.n_floors)  # 0 < screen: checked in config
+        self.n = evaluate.n_output_steps
+        self.seeds: list = []  # the floor seed of every stage, in order
+        self.stage, self.weights = None, None
+        if self.estimator == "sigma":
+            self.points, self.weights = unc.sigma_points(self.mean, self.sigma, cfg["sigma_rule"])
+            self.stage = 0
+        elif self.estimator != "sample":
+            raise ValueError(f"SampledObjective: estimator must be 'sample' or 'sigma', got "
+                             f"{self.estimator!r}")  # fmt: skip
+        elif self.screen < 1:
+            raise ValueError(f"screen must be >= 1, got {self.screen}")
+
+    # -- the floor schedule (search.run calls these)
+    def stage_of(self, it: int) -> int:
+        if self.estimator != "sample" or self.every <= 0 or it <= 0:
+            return 0
+        return (int(it) - 1) // self.every
+
+    def renew(self, stage: int) -> None:
+        if self.estimator != "sample" or stage == self.stage:
+            return
+        seed = floor_seed(OPTIMIZER_STREAM, self.seed, stage)
+        self.points = self.unc.qmc_floors(self.n_floors, self.mean, self.sigma, seed,
+                                          self.ev.params)  # fmt: skip
+        self.stage = stage
+        if len(self.seeds) <= stage:
+            self.seeds.extend([None] * (stage + 1 - len(self.seeds)))
+        self.seeds[stage] = seed
+
+    # -- F
+    def estimate(self, designs):
+        """The ``Estimate`` of designs (N, 4, 5) on the current floors (screened)."""
+        import jax
+
+        unc = self.unc
+        d = np.asarray(designs, float)
+        if self.estimator == "sigma":
+            out = jax.tree_util.tree_map(np.asarray, self.ev(d, self.points[None]))
+            return [unc.estimate_from(out, self.points, self.weights, self.n,
+                                      method="sigma")]  # fmt: skip
+        first = jax.tree_util.tree_map(np.asarray, self.ev(d, self.points[None, : self.screen]))
+        if self.screen == self.n_floors:
+            return [self._sample(first, self.points)]
+        ok = np.asarray(self.obj.feasible(first, self.n)).all(axis=1)
+        rows = np.flatnonzero(ok)
+        ests = []
+        if len(rows):
+            pad = np.concatenate([rows, np.repeat(rows[:1], len(d) - len(rows))])
+            rest = jax.tree_util.tree_map(
+                np.asarray, self.ev(d[pad], self.points[None, self.screen :])
+            )
+        for i in range(len(d)):
+            o, pts = _row_of(first, i), self.points[: self.screen]
+            if ok[i]:
+                j = int(np.flatnonzero(rows == i)[0])
+                o = jax.tree_util.tree_map(_join, o, _row_of(rest, j))
+                pts = self.points
+            ests.append(self._sample(o, pts))
+        return ests
+
+    def _sample(self, out, pts):
+        return self.unc.estimate_from(out, pts, None, self.n, confidence=self.confidence)
+
+    def __call__(self, designs):
+        from mjx_gait import objective as obj
+
+        ests = self.estimate(designs)
+        rows = []
+        for e in ests:
+            m, s = e.mean, e.std
+            c = obj.robust_constraints(m, s, np.full(len(m.y_d), self.n), self.n, self.k)
+            band = sum(np.maximum(np.asarray(g), 0) for g in (c.g1, c.g2, c.g3))
+            short = np.maximum(self.target - e.feasible_lower, 0)
+            f = -m.y_d + self.gamma * band + self.weight * short
+            finite = np.isfinite(f) & np.all([np.isfinite(v) for v in (*m, *s)], axis=0)
+            value = np.where(finite, f, np.inf)
+            ok = (
+                finite & (np.asarray(c.g1) <= 0) & (np.asarray(c.g2) <= 0) & (np.asarray(c.g3) <= 0)
+            )
+            ok &= e.feasible_lower >= self.target
+            rows.append((value, ok, e))
+        value = np.concatenate([r[0] for r in rows])
+        ok = np.concatenate([r[1] for r in rows])
+        fields = {}
+        for k in self.unc.OUTPUTS:
+            fields[k] = np.concatenate([getattr(r[2].mean, k) for r in rows])
+            fields[f"sigma_{k}"] = np.concatenate([getattr(r[2].std, k) for r in rows])
+        fields["n_s"] = np.concatenate([r[2].n_s.min(axis=1) for r in rows])
+        for k in ("feasible_fraction", "feasible_lower", "standing_fraction"):
+            fields[k] = np.concatenate([getattr(r[2], k) for r in rows])
+        fields["floors"] = np.concatenate([np.full(len(r[0]), r[2].n) for r in rows])
+        return search.Evaluation(value, ok, fields)
+
+
+def stage_objective(evaluate, cfg: dict):
+    """The robust stage's objective for ``cfg["estimator"]``: ``SampledObjective`` for
+    "sample" and "sigma", ``robust_objective`` (FOSM, Eq. 36, with ``cfg["weights"]``) for
+    "fosm"."""
+    if cfg["estimator"] == "fosm":
+        return robust_objective(evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"])
+    return SampledObjective(evaluate, cfg)
+
+
+def estimator_record(cfg: dict) -> dict:
+    """What results.json records of the robust stage's estimator: its name, P, and the
+    seed of every floor set it used (one per ``renew_every`` iterations)."""
+    est = cfg["estimator"]
+    rec = {"estimator": est}
+    if est == "sample":
+        n = cfg["robust_iterations"]
+        stages = 1 if cfg["renew_every"] <= 0 else max(1, -(-n // cfg["renew_every"]))
+        rec.update(floors=cfg["floors"], screen=cfg["screen"], renew_every=cfg["renew_every"],
+                   floor_seeds=[floor_seed(OPTIMIZER_STREAM, cfg["seed"], i)
+                                for i in range(stages)],
+                   target=cfg["target"], confidence=cfg["confidence"],
+                   chance_weight=cfg["chance_weight"])  # fmt: skip
+    elif est == "sigma":
+        rec.update(floors=2 * len(cfg["mean"]) + 1 if cfg["sigma_rule"] == "ut"
+                   else 3 ** len(cfg["mean"]), sigma_rule=cfg["sigma_rule"],
+                   target=cfg["target"], chance_weight=cfg["chance_weight"])  # fmt: skip
+    else:
+        rec["weights"] = cfg["weights"]
+    return rec
+
+
+def _row_of(tree, i: int):
+    """Row ``i`` of every (B, ...) leaf, kept as a batch of one."""
+    import jax
+
+    return jax.tree_util.tree_map(lambda x: x[i : i + 1], tree)
+
+
+def _join(a, b):
+    return np.concatenate([a, b], axis=1)
+
+
 def robust_config(cfg: dict) -> dict:
     """The SA schedule of the robust stage (``robust_*`` entries of ``cfg``)."""
     keys = ("t_start", "t_end", "step_start", "step_end", "explore_fraction")
@@ -113,11 +315,14 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None) -> dict:
     out = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *[p[0] for p in parts])
     jac = np.concatenate([p[1] for p in parts])
     fo = unc.fosm_from(out, jac, cfg["mean"], cfg["sigma"], evaluate.n_output_steps)
+    # fresh floors: the validation stream, which no optimizer stage draws from
+    fseed = floor_seed(VALIDATION_STREAM, cfg["mc_seed"])
     mc = unc.monte_carlo(
-        x, cfg["mc_samples"], cfg["mean"], cfg["sigma"], cfg["mc_seed"],
+        x, cfg["mc_samples"], cfg["mean"], cfg["sigma"], fseed,
         evaluator=mc_evaluate or evaluate,
     )  # fmt: skip
-    out = {"samples": int(cfg["mc_samples"]), "seed": int(cfg["mc_seed"]), "designs": {}}
+    out = {"samples": int(cfg["mc_samples"]), "seed": int(cfg["mc_seed"]), "floor_seed": fseed,
+           "designs": {}}  # fmt: skip
     notes = []
     for i, name in enumerate(names):
         rows = {}
@@ -139,10 +344,14 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None) -> dict:
                     f"{name}: MC and FOSM σ of {k} differ by more than 2x "
                     f"(MC {s_m:.3g} vs FOSM {s_f:.3g} {unc.UNITS[k]}, ratio {ratio:.2f})"
                 )
+        k_ok = int(round(float(mc.feasible_fraction[i]) * len(mc.samples)))
+        lo = unc.wilson_lower(k_ok, len(mc.samples), 0.975)
+        hi = 1.0 - unc.wilson_lower(len(mc.samples) - k_ok, len(mc.samples), 0.975)
         out["designs"][name] = {
             "outputs": rows,
             "fosm_n_s": int(fo.n_s[i]),
             "feasible_fraction": round(float(mc.feasible_fraction[i]), 4),
+            "feasible_interval_95": [round(float(lo), 4), round(float(hi), 4)],  # Wilson
             "survived_fraction": round(float(mc.survived_fraction[i]), 4),
             "mc_3sigma_x_d": round(3 * float(mc.std.x_d[i]), 4),
             "mc_3sigma_r_d": round(3 * float(mc.std.r_d[i]), 4),
@@ -231,7 +440,7 @@ def format_robust_history(history: list) -> str:
 
 def format_validation(v: dict) -> str:
     lines = [
-        f"Monte Carlo validation ({v['samples']} common floor samples, seed {v['seed']}) vs FOSM",
+        f"Monte Carlo validation ({v['samples']} fresh common floors, seed {v['seed']}) vs FOSM",
         f"{'design':14s} {'out':4s} {'unit':4s} {'FOSM mu':>9} {'FOSM sig':>9} {'MC mu':>9} "
         f"{'MC sig':>9} {'MC/FOSM':>8}",
     ]
@@ -245,6 +454,7 @@ def format_validation(v: dict) -> str:
             )
         lines.append(
             f"{name:14s} MC feasible fraction {d['feasible_fraction']:.3f} "
+            f"[{d['feasible_interval_95'][0]:.3f}, {d['feasible_interval_95'][1]:.3f}] "
             f"(standing {d['survived_fraction']:.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
             f"3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
         )
@@ -303,9 +513,7 @@ def pipeline(
     rob = None
     if det["best"]["feasible"]:
         t1 = time.perf_counter()
-        rob_obj = robust_objective(
-            evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"]
-        )
+        rob_obj = stage_objective(evaluate, cfg)
         rob = search.run(
             rob_obj, np.asarray(det["best"]["design"]),
             iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
@@ -313,6 +521,7 @@ def pipeline(
             checkpoint=checkpoint("robust", det), resume=snap0,
             **dict(common, method=cfg["robust_method"]),
         )  # fmt: skip
+        rob.update(estimator_record(cfg))
         walls["robust_s"] = round(time.perf_counter() - t1, 2)
         echo(format_robust_history(rob["history"]))
     else:
@@ -346,10 +555,11 @@ def final_best(doc: dict) -> dict:
     return doc["deterministic"]["best"]
 
 
-def config(quick: bool = False, **overrides) -> dict:
+def config(quick: bool = False, *, complete: bool = True, **overrides) -> dict:
     """A full robust-run config: the CLI defaults (``--quick``'s budget if ``quick``)
     with ``overrides`` (iterations=, robust_iterations=, mc_samples=, start=, seed=,
-    mean=, sigma=, weights=, method=, ...)."""
+    mean=, sigma=, weights=, method=, estimator=, floors=, target=, ...);
+    ``complete=False`` leaves iteration counts that are None to ``complete_config``."""
     cfg = dict(search.DEFAULTS, **DEFAULTS)
     if quick:
         cfg.update(QUICK)
@@ -361,7 +571,39 @@ def config(quick: bool = False, **overrides) -> dict:
         cfg["friction"], cfg["restitution"] = (float(v) for v in cfg["mean"])
     else:
         cfg["mean"] = [cfg["friction"], cfg["restitution"]]
-    return search.resolve_iterations(cfg)
+    return complete_config(cfg) if complete else cfg
+
+
+def complete_config(cfg: dict) -> dict:
+    """``cfg`` with the iteration counts that are None filled in (the deterministic stage's
+    by its method, the robust stage's by ``ROBUST_ITERATIONS[estimator]``), checked
+    (``ValueError`` with a one-line message)."""
+    cfg = search.resolve_iterations(cfg)
+    if cfg.get("robust_iterations") is None:
+        check_estimator(dict(cfg, robust_iterations=1))
+        cfg["robust_iterations"] = ROBUST_ITERATIONS[cfg["estimator"]]
+    check_estimator(cfg)
+    return cfg
+
+
+def check_estimator(cfg: dict) -> None:
+    """One-line errors for estimator settings that cannot run."""
+    from mjx_gait.uncertainty import ESTIMATORS
+
+    if cfg["estimator"] not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got "
+                         f"{cfg['estimator']!r}")  # fmt: skip
+    if not 0 < float(cfg["target"]) < 1:
+        raise ValueError(f"target must be in (0, 1), got {cfg['target']}")
+    if not 0.5 <= float(cfg["confidence"]) < 1:
+        raise ValueError(f"confidence must be in [0.5, 1), got {cfg['confidence']}")
+    if cfg["sigma_rule"] not in ("ut", "gh"):
+        raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
+    if cfg["estimator"] == "sample":
+        if int(cfg["floors"]) < 2 or int(cfg["screen"]) < 1:
+            raise ValueError(f"need floors >= 2 and screen >= 1 (the first min(screen, floors) "
+                             f"floors screen a proposal), got floors {cfg['floors']}, "
+                             f"screen {cfg['screen']}")  # fmt: skip
 
 
 def summary(doc: dict, walls: dict) -> str:

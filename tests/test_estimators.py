@@ -1,0 +1,323 @@
+"""The sampled and sigma-point estimators and the chance-constrained robust objective
+(docs/robust.md "Estimators") on analytic models whose answers are known, with a fake
+evaluator (no MJX: each test runs in milliseconds)."""
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.stats import binomtest, norm
+
+from mjx_gait import robust, search
+from mjx_gait import uncertainty as unc
+from mjx_gait.rollout import FLOOR
+
+N = 240
+
+
+class Out(NamedTuple):
+    y_d: np.ndarray
+    x_d: np.ndarray
+    r_d: np.ndarray
+    z_h: np.ndarray
+    n_s: np.ndarray
+
+
+def outcome(u, r_d=None, y_d=None, standing=None):
+    """Outcomes (B, P) with R_d / Y_d given as arrays of u (P, n); the rest feasible."""
+    p = len(u)
+    z = np.zeros((1, p))
+    return Out(
+        y_d=z + (100.0 if y_d is None else y_d),
+        x_d=z,
+        r_d=z + (0.0 if r_d is None else r_d),
+        z_h=z + 215.0,
+        n_s=(np.full((1, p), N) if standing is None else np.where(standing, N, 10)[None]),
+    )
+
+
+SIG = 0.01
+U0 = 0.1
+
+
+# ------------------------------------------------------------- V-shaped response
+
+
+def test_a_v_shaped_response_fosm_sees_nothing_the_samples_see_its_moments():
+    """R_d = k |u − u0| (rounded at the tip over ε = 1e-7, so that it has a slope there, 0),
+    u ~ N(u0, σ²): FOSM's σ is 0, the true mean is kσ√(2/π) and the true std kσ√(1 − 2/π)."""
+    k = 1000.0  # deg per unit friction: 10 deg at 1 σ
+
+    def f(u):
+        return k * jnp.sqrt((u[0] - U0) ** 2 + 1e-14)
+
+    jac = jax.jacfwd(f)(jnp.array([U0, 0.1]))
+    out0 = Out(*(np.array([v]) for v in (100.0, 0.0, float(f(jnp.array([U0, 0.1]))), 215.0)),
+               n_s=np.array([N]))  # fmt: skip
+    jac4 = np.zeros((1, 4, 2))
+    jac4[0, 2] = np.asarray(jac)
+    fo = unc.fosm_from(out0, jac4, [U0, 0.1], [SIG, SIG], N)
+    assert fo.std.r_d[0] == 0.0
+
+    u = unc.qmc_floors(4096, [U0, 0.1], [SIG, SIG], seed=3, params=FLOOR)
+    est = unc.estimate_from(outcome(u, r_d=k * np.abs(u[:, 0] - U0)), u, None, N)
+    assert est.mean.r_d[0] == pytest.approx(k * SIG * np.sqrt(2 / np.pi), rel=0.01)
+    assert est.std.r_d[0] == pytest.approx(k * SIG * np.sqrt(1 - 2 / np.pi), rel=0.01)
+    # |R_d| <= 5 deg <=> |u - u0| <= 0.5 σ: P = 2Φ(0.5) − 1
+    assert est.feasible_fraction[0] == pytest.approx(2 * norm.cdf(0.5) - 1, abs=0.01)
+
+
+def test_a_v_shaped_response_sigma_points_give_the_quadratures_values():
+    """Three points 0, ±√3σ with weights 2/3, 1/6, 1/6 (UT and GH agree for one axis):
+    mean kσ/√3, std kσ√(2/3) — not zero, unlike FOSM."""
+    k = 1000.0
+    for rule in ("ut", "gh"):
+        pts, w = unc.sigma_points([U0], [SIG], rule)
+        out = outcome(pts, r_d=k * np.abs(pts[:, 0] - U0))
+        est = unc.estimate_from(out, pts, w, N, method=f"sigma-{rule}")
+        assert est.mean.r_d[0] == pytest.approx(k * SIG / np.sqrt(3), rel=1e-9)
+        assert est.std.r_d[0] == pytest.approx(k * SIG * np.sqrt(2 / 3), rel=1e-9)
+        assert est.feasible_fraction[0] == pytest.approx(2 / 3)  # only the centre is feasible
+
+
+def test_a_linear_model_all_three_estimators_agree():
+    a, b = 300.0, -40.0  # mm per unit friction, per unit restitution
+    mean, sigma = np.array([U0, 0.1]), np.array([SIG, 2 * SIG])
+    true_std = np.hypot(a * sigma[0], b * sigma[1])
+
+    def y(u):
+        return 150.0 + a * (u[..., 0] - mean[0]) + b * (u[..., 1] - mean[1])
+
+    jac4 = np.zeros((1, 4, 2))
+    jac4[0, 0] = np.asarray(jax.jacfwd(lambda u: y(u))(jnp.asarray(mean)))
+    out0 = Out(np.array([150.0]), np.zeros(1), np.zeros(1), np.array([215.0]), np.array([N]))
+    fo = unc.fosm_from(out0, jac4, mean, sigma, N)
+    assert fo.std.y_d[0] == pytest.approx(true_std, rel=1e-12)
+    for rule in ("ut", "gh"):
+        pts, w = unc.sigma_points(mean, sigma, rule)
+        est = unc.estimate_from(outcome(pts, y_d=y(pts)), pts, w, N)
+        assert est.mean.y_d[0] == pytest.approx(150.0, abs=1e-9)
+        assert est.std.y_d[0] == pytest.approx(true_std, rel=1e-9)
+    u = unc.qmc_floors(1024, mean, sigma, seed=0, params=FLOOR)
+    est = unc.estimate_from(outcome(u, y_d=y(u)), u, None, N)
+    assert est.mean.y_d[0] == pytest.approx(150.0, abs=0.01 * true_std)
+    assert est.std.y_d[0] == pytest.approx(true_std, rel=0.01)
+
+
+def test_a_step_response_gives_the_normal_cdf_as_the_feasible_fraction():
+    """Feasible iff u < c (R_d jumps to 10 deg above c): P = Φ((c − u0)/σ)."""
+    c = U0 + 0.7 * SIG
+    u = unc.qmc_floors(2048, [U0, 0.1], [SIG, SIG], seed=5, params=FLOOR)
+    est = unc.estimate_from(outcome(u, r_d=np.where(u[:, 0] < c, 0.0, 10.0)), u, None, N)
+    assert est.feasible_fraction[0] == pytest.approx(norm.cdf(0.7), abs=0.005)
+    assert est.standing_fraction[0] == 1.0
+    # falls count as infeasible, and in the standing fraction
+    fell = u[:, 1] > 0.1 + SIG
+    est = unc.estimate_from(outcome(u, standing=~fell), u, None, N)
+    assert est.standing_fraction[0] == pytest.approx(norm.cdf(1.0), abs=0.005)
+    assert est.feasible_fraction[0] == est.standing_fraction[0]
+
+
+# ------------------------------------------------------------- the bound and the floors
+
+
+@pytest.mark.parametrize("k,n", [(64, 64), (60, 64), (16, 16), (0, 10), (5, 9), (1010, 1024)])
+@pytest.mark.parametrize("confidence", [0.95, 0.975])
+def test_the_wilson_lower_bound_is_scipys(k, n, confidence):
+    want = binomtest(k, n).proportion_ci(2 * confidence - 1, method="wilson").low
+    assert unc.wilson_lower(k, n, confidence) == pytest.approx(want, abs=1e-12)
+
+
+def test_the_wilson_bound_refuses_impossible_counts():
+    with pytest.raises(ValueError, match="0 <= k <= n"):
+        unc.wilson_lower(5, 4)
+    with pytest.raises(ValueError, match="confidence"):
+        unc.wilson_lower(1, 4, 1.0)
+
+
+def test_qmc_floors_are_normal_deterministic_and_truncated():
+    u = unc.qmc_floors(1024, [U0, 0.1], [SIG, SIG], seed=7, params=FLOOR)
+    assert u.shape == (1024, 2)
+    np.testing.assert_array_equal(u, unc.qmc_floors(1024, [U0, 0.1], [SIG, SIG], 7, FLOOR))
+    assert not np.array_equal(u, unc.qmc_floors(1024, [U0, 0.1], [SIG, SIG], 8, FLOOR))
+    # QMC: the mean is much closer than a random sample's 0.01/√1024 = 3.1e-4
+    assert np.abs(u.mean(0) - 0.1).max() < 3e-5
+    assert u.std(0) == pytest.approx([SIG, SIG], rel=0.03)
+    wide = unc.qmc_floors(512, [0.05, 0.5], [0.05, 0.4], seed=1, params=FLOOR)  # 1 σ from 0
+    assert (wide[:, 0] > 0).all() and ((wide[:, 1] > 0) & (wide[:, 1] < 1)).all()
+    # a normal truncated at 0: only the valid half of N(0.05, 0.05²) below 0 is cut
+    assert (wide[:, 0] < 0.05).mean() == pytest.approx(
+        (norm.cdf(0) - norm.cdf(-1)) / (1 - norm.cdf(-1)), abs=0.04
+    )
+
+
+def test_sigma_points_integrate_the_second_moments_exactly():
+    mean, sigma = np.array([0.1, 0.1, 1.0]), np.array([0.01, 0.02, 0.1])
+    for rule, count in (("ut", 7), ("gh", 27)):
+        pts, w = unc.sigma_points(mean, sigma, rule)
+        assert pts.shape == (count, 3) and w.sum() == pytest.approx(1.0)
+        np.testing.assert_allclose(w @ pts, mean, rtol=1e-12)
+        cov = (pts - mean).T @ np.diag(w) @ (pts - mean)
+        np.testing.assert_allclose(cov, np.diag(sigma**2), atol=1e-15)
+
+
+def test_floor_streams_never_share_a_seed():
+    opt = {robust.floor_seed(robust.OPTIMIZER_STREAM, s, i) for s in range(4) for i in range(50)}
+    val = {robust.floor_seed(robust.VALIDATION_STREAM, s) for s in (2024, 0, 1, 2, 3)}
+    assert len(opt) == 200 and not opt & val
+
+
+# ------------------------------------------------------------- the robust objective
+
+
+class FakeEvaluator:
+    """An evaluator with the package's call signature whose outputs are analytic in the
+    design and the floor: R_d = slope·|u_f − 0.1| with a slope of 1000 deg per unit friction
+    that design[1, 0] (bounds 0..6.9 deg) flattens to 50 (a "V" the optimizer can flatten),
+    Y_d = 200 − design[1, 0]² mm (the flat V costs speed), falls above friction
+    0.1 + 0.001·design[2, 0] (bounds 0..36.3).  Records every env it is given."""
+
+    n_output_steps = N
+    params = FLOOR
+    n_params = 2
+    nominal = np.array([0.1, 0.1])
+    engine = "c"
+    model = None
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, designs, env):
+        d = np.asarray(designs, float)
+        e = np.asarray(env, float)
+        self.calls.append((d.shape[0], e.shape))
+        e = np.broadcast_to(e, (d.shape[0],) + e.shape[1:])
+        f = e[..., 0]
+        slope = 1000.0 * (1.0 - 0.95 * d[:, 1, 0:1] / 6.9)
+        r = slope * np.abs(f - 0.1)
+        y = 200.0 - d[:, 1, 0:1] ** 2 + 0 * f
+        stand = f < 0.1 + 0.001 * d[:, 2, 0:1]
+        z = np.zeros_like(f)
+        return Out(y_d=y + z, x_d=z, r_d=r, z_h=z + 215.0, n_s=np.where(stand, N, 50))
+
+
+def cfg(**kw):
+    c = dict(robust.DEFAULTS, **search.DEFAULTS, mean=[0.1, 0.1], sigma=[0.01, 0.01])
+    c.update(robust_iterations=30, floors=16, screen=4, renew_every=10, seed=0)
+    c.update(kw)
+    return c
+
+
+def test_two_proposals_see_the_same_floors_in_one_call():
+    ev = FakeEvaluator()
+    f = robust.SampledObjective(ev, cfg(screen=16))
+    f.renew(0)
+    d = np.zeros((2, 4, 5))
+    d[:, 2, 0] = 10.0
+    ev2 = f.estimate(d)
+    assert ev.calls == [(2, (1, 16, 2))]  # one call, one (1, P, n) env shared by both rows
+    np.testing.assert_array_equal(ev2[0].values.r_d[0], ev2[0].values.r_d[1])
+
+
+def test_screening_runs_the_rest_of_the_floors_only_for_proposals_feasible_on_all():
+    ev = FakeEvaluator()
+    f = robust.SampledObjective(ev, cfg())
+    f.renew(0)
+    good = np.zeros((4, 5))
+    good[1, 0], good[2, 0] = 6.9, 36.0  # flat heading, stands to friction 0.136
+    bad = np.zeros((4, 5))  # V of 1000 deg per unit: fails most floors
+    r = f(np.stack([good, bad]))
+    assert ev.calls == [(2, (1, 4, 2)), (2, (1, 12, 2))]  # the second call: the one passer
+    assert list(r.outcome["floors"]) == [16, 4]
+    assert r.outcome["feasible_fraction"][0] == 1.0 and r.outcome["feasible_fraction"][1] < 1
+    # 16 of 16 feasible: a Wilson bound of 0.855 < 0.95, so even the good design is not
+    # robust-feasible at P = 16 and pays (0.95 − 0.855)·w_c on top of −μ_Yd
+    assert not r.feasible.any()
+    short = 0.95 - unc.wilson_lower(16, 16)
+    assert r.value[0] == pytest.approx(-(200 - 6.9**2) + 500.0 * short)
+    assert r.value[0] < r.value[1]
+
+
+def test_the_chance_constraint_is_met_only_with_enough_feasible_floors():
+    ev = FakeEvaluator()
+    good = np.zeros((1, 4, 5))
+    good[0, 1, 0], good[0, 2, 0] = 6.9, 36.0
+    f = robust.SampledObjective(ev, cfg(floors=64, screen=16))
+    f.renew(0)
+    r = f(good)
+    assert r.outcome["feasible_lower"][0] == pytest.approx(unc.wilson_lower(64, 64))
+    assert r.feasible[0] and r.value[0] == pytest.approx(-(200 - 6.9**2))
+    good[0, 2, 0] = 18.0  # now falls above friction 0.118: 1.8 σ, about 3.6 % of floors
+    r = f(good)
+    assert 0.9 < r.outcome["feasible_fraction"][0] < 1 and not r.feasible[0]
+
+
+def test_renewal_draws_a_new_set_per_stage_and_the_same_set_again_for_a_stage():
+    f = robust.SampledObjective(FakeEvaluator(), cfg())
+    assert [f.stage_of(i) for i in (0, 1, 10, 11, 20, 21)] == [0, 0, 0, 1, 1, 2]
+    f.renew(0)
+    a = f.points.copy()
+    f.renew(1)
+    assert not np.array_equal(a, f.points)
+    f.renew(0)
+    np.testing.assert_array_equal(a, f.points)
+    g = robust.SampledObjective(FakeEvaluator(), cfg(renew_every=0))
+    assert g.stage_of(500) == 0
+
+
+def _run(c, **kw):
+    f = robust.SampledObjective(FakeEvaluator(), c)
+    start = np.zeros((4, 5))
+    start[2, 0] = 5.0
+    return search.run(f, start, method="sa", iterations=c["robust_iterations"], seed=3,
+                      config=robust.robust_config(c), **kw)  # fmt: skip
+
+
+def test_the_sampled_robust_search_is_deterministic_and_resumes_exactly():
+    c = cfg(robust_iterations=30, renew_every=7)
+    full = _run(c)
+    assert full == _run(c)
+    snaps = []
+    with pytest.raises(KeyboardInterrupt):
+
+        def stop(snap):
+            snaps.append(snap)
+            if snap["iteration"] == 12:  # mid-stage (stages change at 8, 15, 22, 29)
+                raise KeyboardInterrupt
+
+        _run(c, checkpoint=stop, checkpoint_every=4)
+    assert snaps[-1]["iteration"] == 12
+    resumed = _run(c, resume=snaps[-1])
+    assert resumed == full
+
+
+def test_renewal_rescores_the_current_design_on_the_new_floors():
+    """After a renewal the kernel's current F is that of the new floor set."""
+    c = cfg(robust_iterations=9, renew_every=4, screen=16)
+    f = robust.SampledObjective(FakeEvaluator(), c)
+    start = np.zeros((4, 5))
+    start[1, 0], start[2, 0] = 3.0, 5.0
+    seen = []
+    out = search.run(f, start, method="sa", iterations=9, seed=1, config=robust.robust_config(c),
+                     progress=lambda p: seen.append((p.iteration, f.stage)))  # fmt: skip
+    assert [s for _, s in seen] == [0, 0, 0, 0, 1, 1, 1, 1, 2]
+    # the design it returns, scored on the last stage's floors, has the recorded F if it is
+    # the kernel's best on that set: F of the best can only come from one of the sets
+    best = np.asarray(out["best"]["design"])
+    values = []
+    for stage in range(3):
+        f.renew(stage)
+        values.append(float(f(best[None]).value[0]))
+    assert any(v == pytest.approx(out["best"]["objective"], abs=1e-3) for v in values)
+
+
+def test_a_sampled_search_flattens_the_v_and_meets_the_chance_constraint():
+    """From a V of 1000 deg per unit friction that falls on half the floors, the search
+    finds designs meeting the chance constraint: the optimizer sees the whole V."""
+    c = cfg(robust_iterations=120, floors=64, screen=16, renew_every=25)
+    out = _run(c)
+    assert out["best"]["feasible"]
+    o = out["best"]["outcome"]
+    assert o["feasible_lower"] >= 0.95 and o["floors"] == 64
