@@ -24,6 +24,21 @@ fosm_vs_mc.png       σ of every output by FOSM and by Monte Carlo
 
 An SA results file gives Figs. 5–9; a robust one all of them (Figs. 10–17
 and ``fosm_vs_mc.png`` need the robust stage and its validation).
+
+``write_sweep_figures(designs, out_dir, mean, sigma)`` simulates named designs
+on one-parameter sweeps over mean ± 3σ and writes (each atomically):
+
+=======================  ===================================================
+file                     content
+=======================  ===================================================
+sweep_friction.png       Y_d, X_d, R_d against friction over μ ± 3σ, with
+                         FOSM's tangent line and its ±3σ band drawn over the
+                         samples: where the linear estimate fails
+sweep_restitution.png    ... against restitution
+sweeps.json              the data of both (``parameter_sweep``)
+=======================  ===================================================
+
+(one ``sweep_<parameter>.png`` per uncertain parameter of the evaluator).
 """
 
 from __future__ import annotations
@@ -478,3 +493,301 @@ def frames_figure(images, rate: float, n: int = 6, title: str | None = None) -> 
     if title:
         fig.suptitle(title)
     return fig
+
+
+# ------------------------------------- FOSM's linear estimate against a sweep
+
+SWEEP_OUTPUTS = ("y_d", "x_d", "r_d")  #: the panels of ``parameter_sweep_figure``
+SWEEPS_JSON = "sweeps.json"  #: the data file of ``write_sweep_figures``
+_ALL_OUTPUTS = ("y_d", "x_d", "r_d", "z_h")
+
+
+def _engine(ev) -> str:
+    return getattr(ev, "engine", "jax")
+
+
+def _sweep_evaluator(evaluator):
+    if evaluator is not None:
+        return evaluator
+    from mjx_gait import uncertainty
+
+    return uncertainty.default_evaluator()  # float32, cached: the one ``fosm`` uses
+
+
+def _param_vector(v, n: int, what: str, positive: bool = False) -> np.ndarray:
+    a = np.asarray(v, float).reshape(-1)
+    if a.size == 1 and n > 1:
+        a = np.repeat(a, n)
+    if a.shape != (n,) or not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
+        need = "> 0" if positive else "finite"
+        raise ValueError(f"{what} must be {n} {need} numbers (one per parameter), got {v!r}")
+    return a
+
+
+def _sweep_values(ev, index: int, u, s, k: float, n: int) -> np.ndarray:
+    """The n points of parameter ``index`` over u ± kσ (checked: cheap, before any rollout)."""
+    if not 0 <= index < ev.n_params:
+        raise ValueError(f"index must be 0..{ev.n_params - 1}, got {index}")
+    if int(n) != n or n < 2:
+        raise ValueError(f"n must be a whole number >= 2, got {n}")
+    n = int(n)
+    if not (math.isfinite(k) and k > 0):
+        raise ValueError(f"k must be > 0, got {k}")
+    x = np.linspace(u[index] - k * s[index], u[index] + k * s[index], n)
+    if n % 2:
+        x[n // 2] = u[index]  # the mean itself is a sample: the tangent's point of contact
+    p = ev.params[index]
+    if p.check is not None:
+        p.check(x)  # one line, e.g. "friction must be finite and > 0, got -0.02"
+    return x
+
+
+def _fosm_at_mean(designs, u, ev):
+    """(Outcome (B,), Jacobian (B, 4, n)) at ``u`` by ``jax.jacfwd``; None off engine "jax"."""
+    if _engine(ev) != "jax":
+        return None
+    from mjx_gait import uncertainty
+
+    return uncertainty.values_and_jacobians(designs, u, evaluator=ev)
+
+
+def _sweep(names, d, index, u, s, k, n, ev, lin) -> dict:
+    """One ``parameter_sweep`` document from validated inputs; ``lin`` from ``_fosm_at_mean``."""
+    from mjx_gait import study
+    from mjx_gait.objective import R_LIMIT_DEG as R_LIMIT
+    from mjx_gait.objective import X_LIMIT_MM as X_LIMIT
+    from mjx_gait.objective import Z_MIN_MM as Z_MIN
+    from mjx_gait.results import design_list, finite_json
+
+    x = _sweep_values(ev, index, u, s, k, n)
+    p = ev.params[index]
+    axes = {p.name: x}
+    # study.sweep holds the parameters off its grid at their nominal: one held elsewhere
+    # (a mean other than the nominal) goes on the grid as a one-value axis
+    moved = [i for i in range(ev.n_params) if i != index and u[i] != ev.nominal[i]]
+    if len(moved) > 1:
+        raise ValueError(
+            "a sweep holds at most one other parameter away from its nominal value, got "
+            + ", ".join(ev.params[i].name for i in moved)
+        )
+    axes.update({ev.params[i].name: [u[i]] for i in moved})
+    grid = study.sweep(d, axes, evaluator=ev)  # every design × every point: one call
+    b = d.shape[0]
+    vals = {key: np.asarray(getattr(grid.outcome, key), float).reshape(b, -1) for key in
+            (*_ALL_OUTPUTS, "n_s")}  # fmt: skip
+    ok = np.asarray(grid.feasible, bool).reshape(b, -1)
+    steps = int(ev.n_output_steps)
+    engine = _engine(ev)
+    note = None if lin is not None else (
+        f"engine {engine!r} gives values only: no FOSM line (needs jax.jacfwd, engine 'jax')"
+    )  # fmt: skip
+    rows = {}
+    for i, name in enumerate(names):
+        row = {
+            "design": design_list(d[i]),
+            "outputs": {key: vals[key][i].tolist() for key in _ALL_OUTPUTS},
+            "n_s": vals["n_s"][i].astype(int).tolist(),
+            "feasible": ok[i].tolist(),
+            "fosm": None,
+        }
+        if lin is not None:
+            out, jac = lin
+            n_s0 = int(np.asarray(out.n_s)[i])
+            fallen = n_s0 < steps
+            mu = {key: float(np.asarray(getattr(out, key))[i]) for key in _ALL_OUTPUTS}
+            dj = {key: float(jac[i, j, index]) for j, key in enumerate(_ALL_OUTPUTS)}
+            # σ_FOSM of this parameter alone (Eq. 36 with one term); a fall at the mean: inf
+            sd = {key: math.inf if fallen else abs(dj[key]) * float(s[index]) for key in dj}
+            row["fosm"] = {"mean": mu, "jacobian": dj, "std": sd, "n_s": n_s0,
+                           "fallen": fallen}  # fmt: skip
+        rows[name] = row
+    doc = {
+        "parameter": p.name,
+        "index": int(index),
+        "unit": p.unit,
+        "mean": float(u[index]),
+        "sigma": float(s[index]),
+        "k": float(k),
+        "u0": [float(v) for v in u],
+        "params": [q.name for q in ev.params],
+        "values": x.tolist(),
+        "n_output_steps": steps,
+        "engine": engine,
+        "fosm": lin is not None,
+        "fosm_note": note,
+        "limits": {"x_d": X_LIMIT, "r_d": R_LIMIT, "z_h_min": Z_MIN},
+        "designs": rows,
+    }
+    return finite_json(doc)
+
+
+def parameter_sweep(
+    designs, index: int = 0, mean=(0.1, 0.1), sigma=(0.01, 0.01), k: float = 3.0,
+    n: int = 25, *, evaluator=None,
+) -> dict:  # fmt: skip
+    """Outputs of named designs against one uncertain parameter over mean ± kσ, with
+    FOSM's linear estimate at the mean: the data of ``parameter_sweep_figure``.
+
+    Every design runs on every one of the ``n`` points in one evaluator call
+    (``study.sweep``); the other parameters stay at ``mean``.  The FOSM side (the
+    outcome μ and ∂Out/∂u_index at the mean) comes from
+    ``uncertainty.values_and_jacobians`` (``jax.jacfwd``), so only for an MJX
+    evaluator (engine "jax"); for another engine ``fosm`` is False and
+    ``fosm_note`` says why.
+
+    Args:
+      designs: named designs ``{name: (4, 5)}`` [deg], or (B, 4, 5) / (4, 5).
+      index: which parameter of the evaluator (0 friction, 1 restitution).
+      mean, sigma: the parameters' mean U and σ_u (one value per parameter).
+      k: half-width of the sweep in σ (default ±3σ); ``n`` points (an odd ``n``
+        puts the mean itself on the grid).
+      evaluator: default ``uncertainty.default_evaluator()`` (float32, 4.8 s).
+
+    Returns:
+      A JSON-ready dict (non-finite numbers as None): ``parameter``, ``unit``,
+      ``mean``, ``sigma``, ``k``, ``values`` (n,), ``n_output_steps``, ``engine``,
+      ``fosm``, ``fosm_note``, ``limits`` and per design ``designs[name]``:
+      ``outputs`` (y_d, x_d, r_d, z_h: (n,) each; mm, deg), ``n_s`` (n,),
+      ``feasible`` (n,) bool, and ``fosm``: ``mean`` (μ per output),
+      ``jacobian`` (d out / d parameter, output unit per parameter unit),
+      ``std`` (σ_FOSM = |J| σ of this parameter alone; None where the design
+      falls at the mean), ``n_s`` and ``fallen`` at the mean — or None.
+    """
+    named = _designs(designs)
+    ev = _sweep_evaluator(evaluator)
+    u = _param_vector(mean, ev.n_params, "mean")
+    s = _param_vector(sigma, ev.n_params, "sigma", positive=True)
+    d = np.stack(list(named.values()))
+    _sweep_values(ev, int(index), u, s, float(k), n)  # a bad argument fails before the Jacobian
+    return _sweep(list(named), d, int(index), u, s, float(k), n, ev, _fosm_at_mean(d, u, ev))
+
+
+def _floats(v) -> np.ndarray:
+    return np.array([math.nan if x is None else x for x in v], float)
+
+
+def _sigma_ticks(k: float) -> list:
+    marks = sorted({1.0, 3.0, float(k)})
+    return [-m for m in reversed(marks)] + [0.0] + marks
+
+
+def _sigma_label(m: float) -> str:
+    return "μ" if m == 0 else f"{m:+g}σ".replace("-", "−")
+
+
+def parameter_sweep_figure(data: Mapping, title: str | None = None) -> Figure:
+    """Y_d, X_d and R_d against the swept parameter (``parameter_sweep`` data), one line
+    per design, with FOSM's linear estimate drawn over the samples.
+
+    Per design: the sampled outputs (● feasible, ○ infeasible, ▽ fallen), the
+    tangent μ + J (u − u0) at the mean (dashed, ◆ = μ), and the band μ ± kσ_FOSM
+    over u0 ± kσ (shaded, σ_FOSM = |J| σ).  Green: the feasible band
+    (|X_d| ≤ 30 mm, |R_d| ≤ 5°); grey lines and the top axis: u0 ± 1σ and ± 3σ.
+    """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    x = np.asarray(data["values"], float)
+    u0, s, k = float(data["mean"]), float(data["sigma"]), float(data["k"])
+    steps = int(data["n_output_steps"])
+    lim = data["limits"]
+    fig = _figure(15, 5.4)
+    axes = fig.subplots(1, len(SWEEP_OUTPUTS), sharex=True)
+    unit = data.get("unit", "1")
+    xlabel = f"{data['parameter']} [{'-' if unit == '1' else unit}]"
+    for ax, key in zip(axes, SWEEP_OUTPUTS, strict=True):
+        if key in lim:
+            ax.axhspan(-lim[key], lim[key], color="tab:green", alpha=0.12, lw=0, zorder=0)
+            for y in (-lim[key], lim[key]):
+                ax.axhline(y, color="tab:green", lw=1.0, alpha=0.7, zorder=1)
+        for m in _sigma_ticks(k):
+            ax.axvline(u0 + m * s, color="0.35" if m == 0 else "0.6", lw=0.8,
+                       ls="-" if m == 0 else (":" if abs(m) == 1 else "--"), zorder=1)  # fmt: skip
+        notes = []
+        for j, (name, row) in enumerate(data["designs"].items()):
+            c = f"C{j}"
+            v = _floats(row["outputs"][key])
+            ok = np.asarray(row["feasible"], bool)
+            fallen = np.asarray(row["n_s"], int) < steps
+            ax.plot(x, v, "-", color=c, lw=1.5, zorder=3)
+            ax.plot(x[ok], v[ok], "o", color=c, ms=4.5, zorder=4)
+            bad = ~ok & ~fallen
+            ax.plot(x[bad], v[bad], "o", mfc="white", color=c, ms=5, zorder=4)
+            ax.plot(x[fallen], v[fallen], "v", mfc="white", color=c, ms=6.5, zorder=4)
+            fo = row.get("fosm")
+            lo, hi = np.nanmin(v), np.nanmax(v)
+            text = f"{name}: samples {lo:.1f} to {hi:.1f}"
+            if fo is not None and fo["std"].get(key) is not None:
+                mu, jac, sd = fo["mean"][key], fo["jacobian"][key], fo["std"][key]
+                ax.plot(x, mu + jac * (x - u0), "--", color=c, lw=1.2, zorder=3)
+                ax.fill_between([u0 - k * s, u0 + k * s], mu - k * sd, mu + k * sd,
+                                color=c, alpha=0.10, lw=0, zorder=2)  # fmt: skip
+                ax.hlines([mu - k * sd, mu + k * sd], u0 - k * s, u0 + k * s, colors=c,
+                          lw=0.9, ls="-.", zorder=2)  # fmt: skip
+                ax.plot([u0], [mu], "D", color=c, mec="k", mew=0.7, ms=6.5, zorder=5)
+                text += f"; FOSM μ ± {k:g}σ {mu - k * sd:.1f} to {mu + k * sd:.1f}"
+            elif fo is not None:
+                text += "; falls at the mean: no FOSM"
+            notes.append(text)
+        ax.set_title("\n".join(notes), loc="left", fontsize="x-small")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(f"{LABELS[key]} [{UNITS[key]}]")
+        ax.set_xlim(x.min() - 0.03 * np.ptp(x), x.max() + 0.03 * np.ptp(x))
+        ax.grid(True, alpha=0.3)
+        top = ax.secondary_xaxis("top", functions=(lambda u: (u - u0) / s, lambda z: u0 + z * s))
+        ticks = _sigma_ticks(k)
+        top.set_xticks(ticks, [_sigma_label(m) for m in ticks],
+                       fontsize="small")  # fmt: skip
+    handles = [Line2D([], [], color=f"C{j}", lw=1.5, label=name)
+               for j, name in enumerate(data["designs"])]  # fmt: skip
+    handles += [
+        Line2D([], [], ls="none", marker="o", color="0.3", label="sample: feasible"),
+        Line2D([], [], ls="none", marker="o", mfc="white", color="0.3", label="infeasible"),
+        Line2D([], [], ls="none", marker="v", mfc="white", color="0.3", label="fallen"),
+    ]
+    if data.get("fosm"):
+        handles += [
+            Line2D([], [], ls="--", color="0.3", marker="D", mec="k", label="FOSM: μ + J (u − u0)"),
+            Patch(fc="0.3", alpha=0.25, ec="0.3", ls="-.", label=f"FOSM: μ ± {k:g}σ_FOSM"),
+        ]
+    handles.append(Patch(fc="tab:green", alpha=0.25, label="feasible band"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize="small")
+    what = f"{data['parameter']} {u0:g} ± {k:g}·{s:g}"
+    sub = (f"sampled at {len(x)} points ({steps} steps) against FOSM's linear estimate at the "
+           "mean" if data.get("fosm") else data.get("fosm_note") or "")  # fmt: skip
+    fig.suptitle(title or f"Y_d, X_d, R_d against {what}: {sub}")
+    return fig
+
+
+def write_sweep_figures(
+    designs, out_dir: str, mean=(0.1, 0.1), sigma=(0.01, 0.01), *, evaluator=None,
+    k: float = 3.0, n: int = 25,
+) -> list[str]:  # fmt: skip
+    """Sweep named designs over mean ± kσ of each uncertain parameter of the evaluator
+    (friction, restitution) and write ``sweep_<parameter>.png`` (``parameter_sweep_figure``)
+    and ``sweeps.json`` (``{"mean", "sigma", "sweeps": {parameter: parameter_sweep
+    data}}``) into ``out_dir``, each atomically.
+
+    One evaluator call per parameter (all designs × all points) and, for an MJX
+    evaluator, one ``values_and_jacobians`` call at the mean for both.  Returns the
+    paths written (the PNGs, then the JSON).
+    """
+    from mjx_gait import results
+
+    named = _designs(designs)
+    ev = _sweep_evaluator(evaluator)
+    u = _param_vector(mean, ev.n_params, "mean")
+    s = _param_vector(sigma, ev.n_params, "sigma", positive=True)
+    d = np.stack(list(named.values()))
+    for i in range(ev.n_params):  # a bad argument fails before the Jacobian
+        _sweep_values(ev, i, u, s, float(k), n)
+    lin = _fosm_at_mean(d, u, ev)
+    sweeps = {p.name: _sweep(list(named), d, i, u, s, float(k), n, ev, lin)
+              for i, p in enumerate(ev.params)}  # fmt: skip
+    os.makedirs(out_dir, exist_ok=True)
+    written = [save_figure(parameter_sweep_figure(data), os.path.join(out_dir, f"sweep_{name}.png"))
+               for name, data in sweeps.items()]  # fmt: skip
+    path = os.path.join(out_dir, SWEEPS_JSON)
+    results.write_json_atomic(path, {"kind": "sweeps", "mean": u.tolist(), "sigma": s.tolist(),
+                                     "k": float(k), "sweeps": sweeps})  # fmt: skip
+    return [*written, path]
