@@ -546,9 +546,15 @@ def _fosm_at_mean(designs, u, ev):
     """(Outcome (B,), Jacobian (B, 4, n)) at ``u`` by ``jax.jacfwd``; None off engine "jax"."""
     if _engine(ev) != "jax":
         return None
+    import jax
+
     from mjx_gait import uncertainty
 
-    return uncertainty.values_and_jacobians(designs, u, evaluator=ev)
+    # one design a call: the program the robust command's validation has compiled already
+    parts = [uncertainty.values_and_jacobians(designs[i : i + 1], u, evaluator=ev)
+             for i in range(len(designs))]  # fmt: skip
+    out = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *[p[0] for p in parts])
+    return out, np.concatenate([p[1] for p in parts])
 
 
 def _sweep(names, d, index, u, s, k, n, ev, lin) -> dict:

@@ -60,7 +60,7 @@ def test_pipeline_leaves_the_figures(tiny_run):
     assert proc.returncode == 0, proc.stderr
     assert "figure not written" not in proc.stderr, proc.stderr
     doc = json.loads((out / "results.json").read_text())
-    expected = set(plots.FIGURE_FILES)
+    expected = set(plots.FIGURE_FILES) | {"sweep_friction.png", "sweep_restitution.png"}
     if not doc["robust"]["best"]["feasible"]:  # tiny budget: no robust design to compare
         expected -= {f"fig{13 + i:02d}_gf{i + 1}.png" for i in range(4)}
         expected -= {"fig17_knee_ankle.png"}
@@ -70,6 +70,9 @@ def test_pipeline_leaves_the_figures(tiny_run):
         head = (out / name).read_bytes()[:8]
         assert head == b"\x89PNG\r\n\x1a\n", name
     assert "figures in" in proc.stdout
+    sweeps = json.loads((out / "sweeps.json").read_text())
+    assert set(sweeps["sweeps"]) == {"friction", "restitution"}
+    assert set(sweeps["sweeps"]["friction"]["designs"]) == set(doc["validation"]["designs"])
     assert not list(out.glob(".tmp-*"))
 
 

@@ -166,4 +166,23 @@ def main(argv=None) -> int:
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")
     write_extras(args, doc, out_dir, model, robust.final_best(doc), cfg["mean"], PROG)
+    if not args.no_figures:
+        report_sweeps(doc, out_dir, evaluate, cfg)
     return 0
+
+
+def report_sweeps(doc: dict, out_dir: str, evaluate, cfg: dict) -> list:
+    """``plots.write_sweep_figures`` of the validated designs (sweep_friction.png,
+    sweep_restitution.png, sweeps.json): one line on success or failure, never raises."""
+    from mjx_gait import plots
+
+    designs = robust.validated_designs(doc)
+    try:
+        written = plots.write_sweep_figures(designs, out_dir, cfg["mean"], cfg["sigma"],
+                                            evaluator=evaluate)  # fmt: skip
+    except Exception as exc:  # noqa: BLE001 - a figure never stops a run
+        text = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
+        print(f"{PROG}: warning: sweep figures not written: {text}", file=sys.stderr)
+        return []
+    print(f"wrote {', '.join(os.path.basename(p) for p in written)} in {out_dir}")
+    return written

@@ -454,7 +454,7 @@ def format_validation(v: dict) -> str:
             )
         lines.append(
             f"{name:14s} MC feasible fraction {d['feasible_fraction']:.3f} "
-            f"[{d['feasible_interval_95'][0]:.3f}, {d['feasible_interval_95'][1]:.3f}] "
+            f"{_interval(d.get('feasible_interval_95'))}"
             f"(standing {d['survived_fraction']:.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
             f"3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
         )
@@ -467,6 +467,11 @@ def format_validation(v: dict) -> str:
             + ", ".join(f"{k.replace('_', ' ')}: {'yes' if ok else 'NO'}" for k, ok in cmp.items())
         )
     return "\n".join(lines)
+
+
+def _interval(iv) -> str:
+    """``[lo, hi] `` of a 95 % interval; empty for documents written before it was recorded."""
+    return "" if not iv else f"[{iv[0]:.3f}, {iv[1]:.3f}] "
 
 
 def _f(v):
@@ -536,14 +541,22 @@ def pipeline(
         "deterministic": det,
         "robust": rob,
     }
-    designs = {"deterministic": det["best"]["design"]}
-    if rob is not None and rob["best"]["feasible"]:
-        designs["robust"] = rob["best"]["design"]
     t2 = time.perf_counter()
+    designs = validated_designs(doc)
     doc["validation"] = validate(designs, evaluate, cfg, mc_evaluate)
     walls["validation_s"] = round(time.perf_counter() - t2, 2)
     walls["wall_s"] = round(time.perf_counter() - t0, 2)
     return doc, walls
+
+
+def validated_designs(doc: dict) -> dict:
+    """The designs the validation compares: the deterministic best, and the robust best
+    where the robust stage found a feasible one (name -> (4, 5) list [deg])."""
+    designs = {"deterministic": doc["deterministic"]["best"]["design"]}
+    rob = doc.get("robust")
+    if rob is not None and rob["best"]["feasible"]:
+        designs["robust"] = rob["best"]["design"]
+    return designs
 
 
 def final_best(doc: dict) -> dict:
