@@ -303,9 +303,12 @@ class _Loop:
             )
             n = self.k + 2
         else:
+            # one design a call: the objective's usual shape (no new compile)
             cur = self.objective(np.asarray(s.design)[None])
-            inc = self.objective(np.stack([np.asarray(s.best_design),
-                                           np.asarray(s.feasible_design)]))  # fmt: skip
+            best = self.objective(np.asarray(s.best_design)[None])
+            feas = self.objective(np.asarray(s.feasible_design)[None])
+            inc = Evaluation(np.concatenate([best.value, feas.value]),
+                             np.concatenate([best.feasible, feas.feasible]), {})  # fmt: skip
             n = 3
         best_v, feas_v, feas_ok = float(inc.value[0]), float(inc.value[1]), bool(inc.feasible[1])
         values = np.asarray(cur.value, float)
