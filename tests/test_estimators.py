@@ -205,9 +205,10 @@ class FakeEvaluator:
 
 def cfg(**kw):
     c = dict(robust.DEFAULTS, **search.DEFAULTS, mean=[0.1, 0.1], sigma=[0.01, 0.01])
-    c.update(robust_iterations=30, floors=16, screen=4, renew_every=10, seed=0)
+    c.update(robust_iterations=30, floors=16, screen=4, renew_every=10, seed=0,
+             robust_step_start=0.1, robust_step_end=0.01, confidence=0.95, chance_weight=500.0)
     c.update(kw)
-    return c
+    return robust.complete_config(c)
 
 
 def test_two_proposals_see_the_same_floors_in_one_call():
@@ -251,7 +252,12 @@ def test_the_chance_constraint_is_met_only_with_enough_feasible_floors():
     assert r.feasible[0] and r.value[0] == pytest.approx(-(200 - 6.9**2))
     good[0, 2, 0] = 18.0  # now falls above friction 0.118: 1.8 σ, about 3.6 % of floors
     r = f(good)
-    assert 0.9 < r.outcome["feasible_fraction"][0] < 1 and not r.feasible[0]
+    # the screen is the 16 most extreme floors: it catches the tail failures, so the
+    # design never runs the other 48
+    assert not r.feasible[0] and r.outcome["floors"][0] == 16
+    assert r.outcome["feasible_fraction"][0] < 1
+    z = np.sum(((f.points - 0.1) / 0.01) ** 2, axis=1)
+    assert z[:16].min() >= z[16:].max()
 
 
 def test_renewal_draws_a_new_set_per_stage_and_the_same_set_again_for_a_stage():

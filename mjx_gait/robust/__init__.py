@@ -47,13 +47,14 @@ DEFAULTS = {
     # proposal, chance constraint), "sigma" (sigma points) or "fosm" (the paper's Eq. 36)
     "estimator": "sample",
     "robust_iterations": None,  # None: ROBUST_ITERATIONS[estimator]
-    "floors": 64,  # P, floors per proposal of the sample estimator
-    "screen": 16,  # ... of which a proposal runs min(screen, floors) first, the rest only
-    # if it is feasible on all of them
+    "floors": 32,  # P, floors per proposal of the sample estimator
+    "screen": 8,  # ... of which a proposal runs the min(screen, floors) most extreme first,
+    # the rest only if it is feasible on all of them
     "renew_every": 25,  # [iterations] a fresh floor set every this many (0: never)
     "target": 0.95,  # chance constraint: lower bound of P(feasible) >= target
-    "confidence": 0.95,  # one-sided confidence of that lower bound (Wilson)
-    "chance_weight": 500.0,  # [mm per unit of probability] penalty of a shortfall
+    "confidence": 0.9,  # one-sided confidence of that lower bound (Wilson): with P = 32 it
+    # reaches 0.95 only when all 32 floors are feasible (32/32 gives 0.951)
+    "chance_weight": 100.0,  # [mm per unit of probability] penalty of a shortfall
     "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
     "mc_samples": 1024,  # validation floors, from a stream the optimizer never sees
     "mc_seed": 2024,  # seed of the validation floors (common to both designs)
@@ -64,8 +65,9 @@ DEFAULTS = {
     # robust SA starts from a feasible optimum: a local search, not a new exploration
     "robust_t_start": 10.0,  # [objective units]
     "robust_t_end": 0.1,
-    "robust_step_start": 0.1,  # fraction of each bound's width
-    "robust_step_end": 0.01,
+    # sample / sigma robust stages (measured, docs/robust.md); --estimator fosm: 0.1 -> 0.01
+    "robust_step_start": None,  # fraction of each bound's width (None: by estimator)
+    "robust_step_end": None,
     "robust_explore_fraction": 0.0,
 }
 QUICK = {
@@ -79,7 +81,10 @@ QUICK = {
 }
 #: robust iterations by estimator when none are given (the pipeline's 30-minute budget on
 #: the 2-core CPU for sample; the paper's 1200 for fosm; docs/robust.md)
-ROBUST_ITERATIONS = {"sample": 150, "sigma": 400, "fosm": 1200}
+ROBUST_ITERATIONS = {"sample": 200, "sigma": 400, "fosm": 1200}
+#: the robust stage's move size (start, end) [fraction of each bound's width] by estimator:
+#: smaller for the sampled estimators, whose feasible set (every floor feasible) is narrow
+ROBUST_STEPS = {"sample": (0.03, 0.005), "sigma": (0.03, 0.005), "fosm": (0.1, 0.01)}
 
 
 # ---------------------------------------------------------------- objective
@@ -133,9 +138,10 @@ class SampledObjective:
     ``estimator="sample"``: P = ``floors`` quasi-random normal floors (``qmc_floors``),
     renewed every ``renew_every`` iterations (``stage_of`` / ``renew``, called by
     ``search.run``, which then re-scores its current and best designs on the new set).
-    A design is first run on the first ``screen`` floors; only if it is feasible on all
-    of them does it run on the rest (a design that fails one of 16 floors cannot reach
-    L ≥ 0.95 at any P ≤ 64, and its F already carries the penalty).
+    A design is first run on the ``screen`` most extreme floors of the set (largest
+    normalised distance from the mean); only if it is feasible on all of them does it run
+    on the rest (a design that fails one floor cannot reach L ≥ target at the default P,
+    and its F already carries the penalty).
     ``estimator="sigma"``: the fixed ``sigma_points`` (``sigma_rule`` "ut": 2n + 1, "gh": 3ⁿ).
     """
 
@@ -175,8 +181,12 @@ class SampledObjective:
         if self.estimator != "sample" or stage == self.stage:
             return
         seed = floor_seed(OPTIMIZER_STREAM, self.seed, stage)
-        self.points = self.unc.qmc_floors(self.n_floors, self.mean, self.sigma, seed,
-                                          self.ev.params)  # fmt: skip
+        pts = self.unc.qmc_floors(self.n_floors, self.mean, self.sigma, seed, self.ev.params)
+        # the most extreme floors first (largest normalised distance from the mean): they
+        # screen a proposal, since a gait that fails anywhere mostly fails at the tails (the
+        # V of the heading); a proposal that passes runs on all P, so its estimate is unbiased
+        z = np.sum(((pts - self.mean) / np.where(self.sigma > 0, self.sigma, 1.0)) ** 2, axis=1)
+        self.points = pts[np.argsort(-z, kind="stable")]
         self.stage = stage
         if len(self.seeds) <= stage:
             self.seeds.extend([None] * (stage + 1 - len(self.seeds)))
@@ -595,6 +605,13 @@ def complete_config(cfg: dict) -> dict:
     if cfg.get("robust_iterations") is None:
         check_estimator(dict(cfg, robust_iterations=1))
         cfg["robust_iterations"] = ROBUST_ITERATIONS[cfg["estimator"]]
+    if cfg.get("robust_step_start") is None or cfg.get("robust_step_end") is None:
+        check_estimator(cfg)
+        a, b = ROBUST_STEPS[cfg["estimator"]]
+        cfg["robust_step_start"] = (
+            a if cfg.get("robust_step_start") is None else cfg["robust_step_start"]
+        )
+        cfg["robust_step_end"] = b if cfg.get("robust_step_end") is None else cfg["robust_step_end"]
     check_estimator(cfg)
     return cfg
 
