@@ -83,8 +83,9 @@ QUICK = {
 #: the 2-core CPU for sample; the paper's 1200 for fosm; docs/robust.md)
 ROBUST_ITERATIONS = {"sample": 200, "sigma": 400, "fosm": 1200}
 #: the robust stage's move size (start, end) [fraction of each bound's width] by estimator:
-#: smaller for the sampled estimators, whose feasible set (every floor feasible) is narrow
-ROBUST_STEPS = {"sample": (0.03, 0.005), "sigma": (0.03, 0.005), "fosm": (0.1, 0.01)}
+#: the sampled estimators end finer, since their feasible set (every floor feasible) is narrow;
+#: they start as large as FOSM's, which finds a first such design quickly (docs/robust.md)
+ROBUST_STEPS = {"sample": (0.1, 0.005), "sigma": (0.1, 0.005), "fosm": (0.1, 0.01)}
 
 
 # ---------------------------------------------------------------- objective
