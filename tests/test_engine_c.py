@@ -78,7 +78,10 @@ def c_grid(evc):
 @pytest.mark.slow
 @pytest.mark.x64
 def test_c_agrees_with_mjx_float64(c_grid, ev64):
-    mjx = jax.tree_util.tree_map(np.asarray, ev64(np.stack(list(DESIGNS.values())), FLOORS[None]))
+    # 2 designs x 4 floors per call: the batch of 8 that the other ev64 tests compile
+    x = np.stack(list(DESIGNS.values()))
+    parts = [ev64(x[i : i + 2], FLOORS[None]) for i in range(0, len(x), 2)]
+    mjx = jax.tree_util.tree_map(lambda *p: np.concatenate([np.asarray(a) for a in p]), *parts)
     assert c_grid.y_d.shape == mjx.y_d.shape == (len(DESIGNS), len(FLOORS))
     np.testing.assert_array_equal(c_grid.n_s, mjx.n_s)
     stand = (c_grid.n_s == 240) & (mjx.n_s == 240)
@@ -264,14 +267,15 @@ def test_robust_validation_runs_its_monte_carlo_on_the_c_engine(evc_short):
     designs = {"deterministic": P["mjx-sa0"], "robust": P["mjx-ro0"]}
     v = robust.validate(designs, toy, cfg, mc_evaluate=evc_short)
     x = np.stack(list(designs.values()))
-    mc = unc.monte_carlo(x, 6, cfg["mean"], cfg["sigma"], cfg["mc_seed"], evaluator=evc_short)
+    # the validation's floors: monte_carlo's with the seed of the validation stream
+    assert v["floor_seed"] == robust.floor_seed(robust.VALIDATION_STREAM, cfg["mc_seed"])
+    mc = unc.monte_carlo(x, 6, cfg["mean"], cfg["sigma"], v["floor_seed"], evaluator=evc_short)
     for i, name in enumerate(designs):
         rows = v["designs"][name]["outputs"]
         assert rows["y_d"]["mc_mean"] == round(float(mc.mean.y_d[i]), 4)
         assert rows["y_d"]["fosm_mean"] == round(float(_toy_rollout(x[i], cfg["mean"]).y_d), 4)
         assert v["designs"][name]["survived_fraction"] == round(float(mc.survived_fraction[i]), 4)
     assert v["samples"] == 6
-
 
 
 def test_early_stop_gives_the_full_runs_values_bit_for_bit(c_grid):
