@@ -376,7 +376,6 @@ def monte_carlo(
 # feasible fraction with a one-sided lower confidence bound.  Unlike FOSM (Eq. 36), they
 # see a V-shaped response (zero slope at the nominal floor) and falls.
 
-ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators
 CONFIDENCE = 0.95  #: one-sided confidence of the feasible fraction's lower bound
 
 

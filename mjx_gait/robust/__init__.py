@@ -115,6 +115,8 @@ def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.
     return f
 
 
+ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators (docs/robust.md)
+
 #: seed streams (numpy SeedSequence entropy) of the floors: the optimizer's and the
 #: validation's never overlap
 OPTIMIZER_STREAM, VALIDATION_STREAM = 16001, 16002
@@ -619,8 +621,6 @@ def complete_config(cfg: dict) -> dict:
 
 def check_estimator(cfg: dict) -> None:
     """One-line errors for estimator settings that cannot run."""
-    from mjx_gait.uncertainty import ESTIMATORS
-
     if cfg["estimator"] not in ESTIMATORS:
         raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got "
                          f"{cfg['estimator']!r}")  # fmt: skip
