@@ -632,8 +632,7 @@ def check_estimator(cfg: dict) -> None:
         raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
     if cfg["estimator"] == "sample":
         if int(cfg["floors"]) < 2 or int(cfg["screen"]) < 1:
-            raise ValueError(f"need floors >= 2 and screen >= 1 (the first min(screen, floors) "
-                             f"floors screen a proposal), got floors {cfg['floors']}, "
+            raise ValueError(f"need floors >= 2 and screen >= 1, got floors {cfg['floors']}, "
                              f"screen {cfg['screen']}")  # fmt: skip
 
 
