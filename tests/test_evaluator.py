@@ -95,9 +95,10 @@ def test_one_device_equals_two(ev64_short, devices):
 @pytest.mark.x64
 def test_env_shapes_and_common_perturbations(ev64_short):
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
-    floors = np.array([[0.1, 0.1], [0.12, 0.2], [0.08, 0.3]])
+    # 2 designs x 4 floors: a flat batch of 8, which tests/test_devices.py compiles too
+    floors = np.array([[0.1, 0.1], [0.12, 0.2], [0.08, 0.3], [0.11, 0.15]])
     grid = ev64_short(designs, floors[None])  # (1, P, 2): same floors for every design
-    assert grid.y_d.shape == (2, 3)
+    assert grid.y_d.shape == (2, 4)
     per = ev64_short(designs, np.stack([floors, floors]))  # (B, P, 2)
     np.testing.assert_allclose(np.asarray(grid.y_d), np.asarray(per.y_d), atol=SAME_TOL)
     single = ev64_short(designs, floors[1])  # (2,): one floor for all
@@ -108,10 +109,14 @@ def test_env_shapes_and_common_perturbations(ev64_short):
 
 @pytest.mark.x64
 def test_evaluator_composes_under_jit(ev64_short):
-    """Inside a user's jit (on tracers) it skips the host-side checks, same numbers."""
+    """Inside a user's jit (on tracers) it skips the host-side checks, same numbers.
+
+    That program is run once: it is compiled with XLA's backend (LLVM) optimisation off,
+    about 2/3 of the compile's CPU time; the traced program is the one a user's jit gets."""
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), blend(WALKER, 0.25)])
     env = np.array([0.1, 0.1])
-    inside = jax.jit(lambda d, e: ev64_short(d, e).y_d)(designs, env)
+    traced = jax.jit(lambda d, e: ev64_short(d, e).y_d).lower(designs, env)
+    inside = traced.compile(compiler_options={"xla_backend_optimization_level": 0})(designs, env)
     np.testing.assert_allclose(
         np.asarray(inside), np.asarray(ev64_short(designs, env).y_d), atol=SAME_TOL
     )

@@ -223,18 +223,27 @@ def _c_torso_clearance_mm(m, designs, n_s) -> np.ndarray:
     return np.min(np.where(alive, low, np.inf), axis=1) * 1000.0
 
 
+def outcome_in_batches(ev, designs, env, batch=8):
+    """``ev(designs, env)`` as calls of ``batch`` designs, joined (numpy leaves): with
+    ``ev64``, the batch of 8 that tests/test_evaluator.py and test_export.py compile, so
+    no further float64 program is compiled for another batch size."""
+    parts = [ev(designs[i : i + batch], env) for i in range(0, len(designs), batch)]
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
+
+
 @pytest.fixture(scope="module")
 def agreement(ev64):
     """The 32 gaits in C MuJoCo (with the torso pair) and in MJX float64, full 4.8 s,
-    without the pair (``ev64``, one batch) and with it (the old way, one batch)."""
+    without the pair (``ev64``, 4 calls of 8 designs) and with it (the old way, one batch)."""
     m = mg.load_model()
     assert ev64.model.npair == 3  # the evaluator's C model keeps the pair
     gaits = _agreement_designs()
     designs = np.stack(list(gaits.values()))
     with jax.enable_x64(True):
         ev_keep = mg.make_evaluator(model=mg.load_model(fall_only_pairs="keep"), dtype=jnp.float64)
-        drop = jax.tree_util.tree_map(np.asarray, ev64(designs, [0.1, 0.1]))
+        drop = outcome_in_batches(ev64, designs, [0.1, 0.1])
         keep = jax.tree_util.tree_map(np.asarray, ev_keep(designs, [0.1, 0.1]))
+    assert drop.y_d.shape == keep.y_d.shape == (32,)
     refs = [mg.simulate_reference(g, 0.1, 0.1, model=m) for g in designs]
     c = mg.Outcome(*(np.array([getattr(r, f) for r in refs]) for f in ("y_d", "x_d", "r_d",
                                                                         "z_h", "n_s")))  # fmt: skip

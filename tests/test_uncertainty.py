@@ -124,15 +124,19 @@ def test_fosm_of_a_fallen_design_is_infinite_not_nan(fosm_short):
 
 
 @pytest.mark.x64
-def test_a_further_parameter_leaves_the_floor_sensitivities_unchanged(ev64_short):
+def test_a_further_parameter_leaves_the_floor_sensitivities_unchanged(ev64_short, fosm_short):
     ev3 = mg.make_evaluator(
         dtype=jnp.float64, n_output_steps=ev64_short.n_output_steps, params=FLOOR + (SERVO_GAIN,)
     )
-    d = blend(WALKER, 0.5)[None]
-    f2 = unc.fosm(d, evaluator=ev64_short)
+    # the 2-parameter Jacobians of blend(WALKER, 0.5) come from fosm_short (row 1: the
+    # joint layout, already compiled); the 3-parameter ones from one design (B = 1 < the
+    # 2 devices: the split layout, one row per parameter), one compile in all
+    designs, f2 = fosm_short
+    d = designs[1:2]
+    np.testing.assert_array_equal(d[0], blend(WALKER, 0.5))
     f3 = unc.fosm(d, mean=(0.1, 0.1, 1.0), sigma=(0.01, 0.01, 0.05), evaluator=ev3)
     for k in unc.OUTPUTS:
-        j2, j3 = getattr(f2.jacobian, k), getattr(f3.jacobian, k)
+        j2, j3 = getattr(f2.jacobian, k)[1:2], getattr(f3.jacobian, k)
         assert j3.shape == (1, 3)
         # another XLA program (3 tangent rows, not 2) rounds differently, and 1.2 s of
         # contact dynamics grows that to ~1e-6 relative (measured 2e-6 on CI); a column
@@ -182,11 +186,19 @@ def test_robust_objective_of_infinite_sigma_is_infinite():
 FD_REL, FD_ABS = 1e-3, 1e-3  # the issue's criterion: relative 1e-3, or absolute 1e-3 [mm|deg]
 
 
+#: compile options for programs a test runs once: the same HLO, less LLVM optimisation
+_FAST_COMPILE = {"xla_backend_optimization_level": 0}
+
+
 @pytest.mark.x64
 def test_implicit_solver_tangents_equal_the_unrolled_ones_and_values_are_unchanged():
     """The implicit-function-theorem tangents of the contact solver (the default)
     against forward mode through every solver iteration, float64, 0.3 s of a
-    walker with both feet switching contact; the solver swap stays inside tracing."""
+    walker with both feet switching contact; the solver swap stays inside tracing.
+
+    Both programs are compiled with XLA's backend (LLVM) optimisation off: the claim is
+    about the traced derivative, which that setting does not change, and it compiles
+    both in about 2/3 of the CPU time (each is run once, 0.3 s of simulation)."""
     import jax
 
     from mjx_gait import _mjx
@@ -205,7 +217,8 @@ def test_implicit_solver_tangents_equal_the_unrolled_ones_and_values_are_unchang
             v = jnp.stack([o.y_d, o.x_d, o.r_d, o.z_h])
             return v, v
 
-        jac, val = jax.jit(jax.jacfwd(g, has_aux=True))(u0)
+        program = jax.jit(jax.jacfwd(g, has_aux=True)).lower(u0)  # traced here
+        jac, val = program.compile(compiler_options=_FAST_COMPILE)(u0)
         res[kind] = (np.asarray(val), np.asarray(jac))
         assert _mjx._solver.solve is _mjx._unrolled_solve  # restored after tracing
     (v_i, j_i), (v_u, j_u) = res["implicit"], res["unrolled"]
