@@ -81,7 +81,8 @@ def test_toy_sweep_numbers_and_fosm_entries(toy):
     a1 = DESIGNS["deterministic"][0, 0]
     data = plots.parameter_sweep(DESIGNS, 0, (0.1, 0.1), (0.01, 0.02), n=N, evaluator=ev)
     assert ev.calls == [((2, 4, 5), (1, N, 2))]  # every design × point, one call
-    assert ev.jacobian_calls == 1
+    # one Jacobian call per design: the one-design program the robust validation compiles
+    assert ev.jacobian_calls == len(DESIGNS)
     x = np.asarray(data["values"])
     np.testing.assert_allclose(x, np.linspace(0.07, 0.13, N))
     assert x[N // 2] == 0.1 and data["parameter"] == "friction" and data["unit"] == "1"
@@ -217,7 +218,7 @@ def test_mjx_write_sweep_figures(short, tmp_path):
     assert [os.path.basename(p) for p in paths] == [
         "sweep_friction.png", "sweep_restitution.png", "sweeps.json"]  # fmt: skip
     assert ev.calls == [((2, 4, 5), (1, N, 2))] * 2  # one call per parameter
-    assert ev.jacobian_calls == 1  # one Jacobian at the mean for both
+    assert ev.jacobian_calls == len(DESIGNS)  # at the mean, shared by both parameters
     for p in paths[:2]:
         with open(p, "rb") as f:
             assert f.read(8) == b"\x89PNG\r\n\x1a\n"
