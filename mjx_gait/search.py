@@ -301,7 +301,7 @@ class _Loop:
                     + [np.asarray(s.best_design)] * (self.k - 2)
                 )
             )
-            n = self.k + 2
+            n = 2 * self.k  # two calls of K designs
         else:
             # one design a call: the objective's usual shape (no new compile)
             cur = self.objective(np.asarray(s.design)[None])

@@ -163,7 +163,6 @@ class SampledObjective:
         self.n_floors = int(cfg["floors"])
         self.screen = min(int(cfg["screen"]), self.n_floors)  # 0 < screen: checked in config
         self.n = evaluate.n_output_steps
-        self.seeds: list = []  # the floor seed of every stage, in order
         self.stage, self.weights = None, None
         if self.estimator == "sigma":
             self.points, self.weights = unc.sigma_points(self.mean, self.sigma, cfg["sigma_rule"])
@@ -191,9 +190,6 @@ class SampledObjective:
         z = np.sum(((pts - self.mean) / np.where(self.sigma > 0, self.sigma, 1.0)) ** 2, axis=1)
         self.points = pts[np.argsort(-z, kind="stable")]
         self.stage = stage
-        if len(self.seeds) <= stage:
-            self.seeds.extend([None] * (stage + 1 - len(self.seeds)))
-        self.seeds[stage] = seed
 
     # -- F
     def estimate(self, designs):
