@@ -63,7 +63,8 @@ P = mg.PRESETS
 out = {}
 for k in [int(a) for a in sys.argv[1:]]:
     n_fall = max(1, k // 2)
-    fall = P["paper-initial"] + 0.5 * (mg.UPPER - mg.LOWER) * mg.FREE * rng.standard_normal((n_fall, 4, 5))
+    width = 0.5 * (mg.UPPER - mg.LOWER) * mg.FREE
+    fall = P["paper-initial"] + width * rng.standard_normal((n_fall, 4, 5))
     walk = [P["mjx-sa0"] * (0.6 + 0.4 * rng.random()) for _ in range(k - n_fall)]
     d = np.clip(np.concatenate([fall, np.reshape(walk, (-1, 4, 5))]), mg.LOWER, mg.UPPER)
     jax.block_until_ready(ev(d, [0.1, 0.1]))  # compile
@@ -140,7 +141,8 @@ def summarise(rows: list, cost: dict, budget: float) -> str:
     for method, k in order:
         rs = [r for r in rows if r["method"] == method and r["k"] == k]
         ys = [r["best_y_d"] if r["best_y_d"] is not None else float("-inf") for r in rs]
-        firsts = [r["first_feasible_iteration"] for r in rs if r["first_feasible_iteration"] is not None]
+        firsts = [r["first_feasible_iteration"] for r in rs]
+        firsts = [f for f in firsts if f is not None]
         med_first = statistics.median(firsts) if firsts else None
         worst = min(ys)
 
@@ -148,15 +150,18 @@ def summarise(rows: list, cost: dict, budget: float) -> str:
             return "—" if v is None or v == float("-inf") else f"{v:.1f}"
 
         lines.append(
-            f"| {_label(method, k)} | {rs[0]['iterations']} | {sum(r['success'] for r in rs)}/{len(rs)} "
+            f"| {_label(method, k)} | {rs[0]['iterations']} | "
+            f"{sum(r['success'] for r in rs)}/{len(rs)} "
             f"| {fmt(statistics.median(ys))} | {fmt(worst)} | "
             f"{'—' if med_first is None else f'{med_first:.0f}'} | "
             f"{'—' if med_first is None else f'{(med_first + 1) * cost[k]:.0f}'} | "
             f"{statistics.mean(r['c_wall_s'] for r in rs):.0f} |"
         )
     lines.append("")
-    lines.append("(— : no feasible design; worst best Y_d is — when some seed found none. "
-                 "The MJX wall to the first feasible design is (iteration + 1) × t(K).)")
+    lines.append(
+        "(— : no feasible design; worst best Y_d is — when some seed found none. "
+        "The MJX wall to the first feasible design is (iteration + 1) × t(K).)"
+    )
     return "\n".join(lines)
 
 
@@ -168,8 +173,11 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, nargs="+", default=list(range(20)))
     p.add_argument("--budget-s", type=float, default=None,
                    help="MJX evaluation seconds per run (default 500 x t(1))")  # fmt: skip
-    p.add_argument("--mjx-cost", default=None,
-                   help="K=seconds,... per MJX call instead of measuring (e.g. 1=0.75,8=2.4)")
+    p.add_argument(
+        "--mjx-cost",
+        default=None,
+        help="K=seconds,... per MJX call instead of measuring (e.g. 1=0.75,8=2.4)",
+    )
     p.add_argument("--config", default="{}", help="JSON overrides of search.DEFAULTS")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     p.add_argument("--out", default="runs/search-study")
@@ -211,7 +219,7 @@ def main(argv=None) -> int:
             jobs.append((job, path))
     t0 = time.perf_counter()
     with mp.get_context("spawn").Pool(args.workers) as pool:
-        for (job, path), r in zip(jobs, pool.imap(_run, [j for j, _ in jobs])):
+        for (_job, path), r in zip(jobs, pool.imap(_run, [j for j, _ in jobs]), strict=True):
             tmp = path + ".tmp"
             with open(tmp, "w") as fh:
                 json.dump(r, fh)
@@ -228,7 +236,8 @@ def main(argv=None) -> int:
     print(summarise(rows, cost, budget))
     if args.json:
         print(json.dumps({"mjx_cost_s": cost, "budget_s": budget,
-                          "runs": [{k: v for k, v in r.items() if k != "best_design"} for r in rows]}))  # fmt: skip
+                          "runs": [{k: v for k, v in r.items() if k != "best_design"}
+                                   for r in rows]}))  # fmt: skip
     return 0
 
 

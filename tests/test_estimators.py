@@ -205,8 +205,17 @@ class FakeEvaluator:
 
 def cfg(**kw):
     c = dict(robust.DEFAULTS, **search.DEFAULTS, mean=[0.1, 0.1], sigma=[0.01, 0.01])
-    c.update(robust_iterations=30, floors=16, screen=4, renew_every=10, seed=0,
-             robust_step_start=0.1, robust_step_end=0.01, confidence=0.95, chance_weight=500.0)
+    c.update(
+        robust_iterations=30,
+        floors=16,
+        screen=4,
+        renew_every=10,
+        seed=0,
+        robust_step_start=0.1,
+        robust_step_end=0.01,
+        confidence=0.95,
+        chance_weight=500.0,
+    )
     c.update(kw)
     return robust.complete_config(c)
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import mjx_gait as mg
-from mjx_gait import search
 from mjx_gait import results as res
+from mjx_gait import search
 
 
 def run_cli(*args, cwd=None):

@@ -110,9 +110,7 @@ CONFIG_OPTIONS = ("iterations", "seed", "method", "replicas", "start", "friction
                   "restitution", "xml", "engine")  # fmt: skip
 
 
-def add_run_args(
-    p: argparse.ArgumentParser, engine_help: str | None = None
-) -> None:
+def add_run_args(p: argparse.ArgumentParser, engine_help: str | None = None) -> None:
     """The options shared by ``python -m mjx_gait.sa`` and ``.robust``."""
     from mjx_gait.search import BATCH_ITERATIONS, DEFAULTS, METHODS, SA_ITERATIONS
 
