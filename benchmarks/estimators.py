@@ -8,7 +8,7 @@ samples, from the same deterministic optimum, at the same MJX wall time.
 Every estimator runs the robust stage of ``python -m mjx_gait.robust`` (``search.run``,
 the paper's SA, ``robust.robust_config``) from the deterministic best in ``--start``
 (a results.json of ``python -m mjx_gait.robust`` or ``.sa``; default the committed
-``docs/robust-seed0/results.json``), with the pipeline's settings for that estimator
+``docs/robust-sample-seed0/results.json``), with the pipeline's settings for that estimator
 (``robust.config(estimator=...)``; FOSM with the ``default`` weights).
 
 **Equal wall time, as a user of MJX pays for it.**  Each estimator's MJX time per
@@ -44,7 +44,7 @@ ESTIMATORS = ("fosm", "sigma", "sample")
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--start", default=os.path.join(os.path.dirname(HERE), "docs",
-                                                   "robust-seed0", "results.json"))  # fmt: skip
+                                                   "robust-sample-seed0", "results.json"))  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--budget-s", type=float, default=600.0)
     p.add_argument("--estimators", nargs="+", choices=ESTIMATORS, default=list(ESTIMATORS))
