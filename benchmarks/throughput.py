@@ -355,7 +355,7 @@ def main(argv=None) -> int:
     print(f"C    batch {b:5d}: {c_rate:8.2f} rollouts/s  ({c_dt / b * 1e3:8.1f} ms per rollout, "
           f"{nthread} threads, mujoco.rollout)")  # fmt: skip
     ratio = rows[b] / c_rate
-    print(f"MJX / C at batch {b}: {ratio:.3f}   (target >= 1.0)")
+    print(f"MJX / C at batch {b}: {ratio:.3f}   (issue 14 target >= 0.5)")
     fig.update(c_rollouts_per_s=round(c_rate, 3), c_threads=nthread, mjx_over_c=round(ratio, 4))
 
     ce_ratio = ce_rate / c_rate
