@@ -43,8 +43,8 @@ ESTIMATORS = ("fosm", "sigma", "sample")
 
 def parse_args(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--start", default=os.path.join(os.path.dirname(HERE), "docs",
-                                                   "robust-sample-seed0", "results.json"))  # fmt: skip
+    start = os.path.join(os.path.dirname(HERE), "docs", "robust-sample-seed0", "results.json")
+    p.add_argument("--start", default=start)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--budget-s", type=float, default=600.0)
     p.add_argument("--estimators", nargs="+", choices=ESTIMATORS, default=list(ESTIMATORS))
