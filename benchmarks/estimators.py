@@ -135,7 +135,7 @@ def main(argv=None) -> int:
             flush=True,
         )
     designs = np.stack([np.asarray(r["best"]["design"]) for r in runs] + [np.asarray(start)])
-    c_ev = make_evaluator(engine="c", early_stop=True)
+    c_ev = values if args.engine == "c" else make_evaluator(engine="c", early_stop=True)
     seed = robust.floor_seed(robust.VALIDATION_STREAM, 2024)
     mc = unc.monte_carlo(designs, args.floors, [0.1, 0.1], [0.01, 0.01], seed, evaluator=c_ev)
     n = len(mc.samples)

@@ -56,6 +56,14 @@ def blend(design, s):
     return STAND_SWAY + s * (np.asarray(design) - STAND_SWAY)
 
 
+def outcome_in_batches(ev, designs, env, batch=8):
+    """``ev(designs, env)`` as calls of ``batch`` designs, joined (numpy leaves): a test
+    calls the float64 evaluators at the batch sizes other tests already compile, so no
+    further float64 program is compiled for another batch size."""
+    parts = [ev(designs[i : i + batch], env) for i in range(0, len(designs), batch)]
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
+
+
 @pytest.fixture(scope="session")
 def devices():
     devs = jax.local_devices()

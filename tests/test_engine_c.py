@@ -13,7 +13,7 @@ import jax
 import mujoco
 import numpy as np
 import pytest
-from conftest import STAND_SWAY, WALKER, blend
+from conftest import STAND_SWAY, WALKER, blend, outcome_in_batches
 
 import mjx_gait as mg
 from mjx_gait import engine_c, study
@@ -79,9 +79,7 @@ def c_grid(evc):
 @pytest.mark.x64
 def test_c_agrees_with_mjx_float64(c_grid, ev64):
     # 2 designs x 4 floors per call: the batch of 8 that the other ev64 tests compile
-    x = np.stack(list(DESIGNS.values()))
-    parts = [ev64(x[i : i + 2], FLOORS[None]) for i in range(0, len(x), 2)]
-    mjx = jax.tree_util.tree_map(lambda *p: np.concatenate([np.asarray(a) for a in p]), *parts)
+    mjx = outcome_in_batches(ev64, np.stack(list(DESIGNS.values())), FLOORS[None], batch=2)
     assert c_grid.y_d.shape == mjx.y_d.shape == (len(DESIGNS), len(FLOORS))
     np.testing.assert_array_equal(c_grid.n_s, mjx.n_s)
     stand = (c_grid.n_s == 240) & (mjx.n_s == 240)

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from conftest import STAND_SWAY, WALKER, blend
+from conftest import STAND_SWAY, WALKER, blend, outcome_in_batches
 from mujoco import rollout as c_rollout
 
 import mjx_gait as mg
@@ -221,14 +221,6 @@ def _c_torso_clearance_mm(m, designs, n_s) -> np.ndarray:
     low = qpos[..., 2] + model_lib.lowest_point_m(m, m.geom("torso").id, up)
     alive = np.arange(ctrl.shape[1])[None, :] < 20 * np.asarray(n_s)[:, None]
     return np.min(np.where(alive, low, np.inf), axis=1) * 1000.0
-
-
-def outcome_in_batches(ev, designs, env, batch=8):
-    """``ev(designs, env)`` as calls of ``batch`` designs, joined (numpy leaves): with
-    ``ev64``, the batch of 8 that tests/test_evaluator.py and test_export.py compile, so
-    no further float64 program is compiled for another batch size."""
-    parts = [ev(designs[i : i + batch], env) for i in range(0, len(designs), batch)]
-    return jax.tree_util.tree_map(lambda *xs: np.concatenate([np.asarray(x) for x in xs]), *parts)
 
 
 @pytest.fixture(scope="module")
