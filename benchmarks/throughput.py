@@ -1,13 +1,15 @@
 """Speed of the MJX evaluator against C MuJoCo, measured side by side in one run.
 
-    python benchmarks/throughput.py [--json] [--quick] [--pipeline-run DIR]
+    python benchmarks/throughput.py [--json] [--quick] [--pipeline-run DIR] [--mjx-solver]
         [--batches 1 16 64 256] [--fosm-batch 64] [--scaling 16 64 256 1024 4096]
         [--scaling-unchunked 16 64 256] [--scaling-steps 60] [--chunks 8 16 32 0]
 
 Prints, on the bundled robot (float32, default evaluator: all host devices,
 ``CPU_CHUNK`` rollouts per device at a time):
 
-1. rollouts/s of the MJX evaluator at each batch size, full 4.8 s rollouts;
+1. rollouts/s of the MJX evaluator at each batch size, full 4.8 s rollouts; with
+   ``--mjx-solver`` also at the largest batch with MJX's own constraint solver in
+   place of ``mjx_gait._solver`` (the lever's gain, side by side);
 2. C MuJoCo's ``mujoco.rollout`` on the same model, the same designs as MJX's
    largest batch (their schedules), the same floor and solver settings, one
    thread per core, and the ratio MJX / C at the largest batch;
@@ -41,7 +43,7 @@ Prints, on the bundled robot (float32, default evaluator: all host devices,
 CPU, against about 30 for the full run; 748 s on the shared machine) measures
 fewer points with the same JSON keys: batches 16 and 256 (the MJX / C ratio is
 taken at 256), FOSM at batch 16 without the unrolled tangents (their keys are
-null), scaling at 64 and 256 chunked and 64 unchunked, and chunk 16 only (the
+null), scaling at 64 and 256 chunked and 64 unchunked, and ``CPU_CHUNK`` only (the
 scaling sweep's batch-256 point, not measured again), no step profile (its key is
 null; ``--profile`` runs it, about 2 CPU-minutes of compiles), and the MJX rows
 compiled ahead of time instead of by a first, untimed call (the timed call loads
@@ -135,7 +137,7 @@ from mjx_gait import runtime
 runtime.configure(host_devices=1, cache_dir="")
 import jax, jax.numpy as jnp, mujoco
 import mjx_gait as mg
-from mjx_gait._mjx import mjx
+from mjx_gait._mjx import implicit_solver_tangents, mjx
 from mjx_gait.model import robot_info
 from mjx_gait.rollout import mjx_model
 L, N = 16, 200
@@ -146,7 +148,8 @@ def timed(m, trace=False):
     db = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (L,) + x.shape), d)
     body = lambda dd, _: (jax.vmap(lambda a: mjx.step(mx, a))(dd), None)
     f = jax.jit(lambda dd: jax.lax.scan(body, dd, None, length=N)[0])
-    jax.block_until_ready(f(db))
+    with implicit_solver_tangents(False):  # the evaluator's values solver (mjx_gait._solver)
+        jax.block_until_ready(f(db))
     t = time.perf_counter(); jax.block_until_ready(f(db)); dt = time.perf_counter() - t
     thunks = None
     if trace:
@@ -173,8 +176,15 @@ print(json.dumps({"lanes": L, "step_us_per_lane": full, "solver_1_iteration_us":
 FULL = dict(batches=[1, 16, 64, 256], fosm_batch=64, scaling=[16, 64, 256, 1024, 4096],
             scaling_unchunked=None, chunks=[8, 16, 32, 0], no_unrolled=False,
             profile=True)  # fmt: skip
-QUICK = dict(batches=[16, 256], fosm_batch=16, scaling=[64, 256], scaling_unchunked=[64],
-             chunks=[16], no_unrolled=True, profile=False)  # fmt: skip
+QUICK = dict(
+    batches=[16, 256],
+    fosm_batch=16,
+    scaling=[64, 256],
+    scaling_unchunked=[64],
+    chunks=[32],
+    no_unrolled=True,
+    profile=False,
+)  # fmt: skip (32: CPU_CHUNK)
 #: ``DIR/run.json`` keys of ``python -m mjx_gait.robust`` (stage wall times, layout)
 PIPELINE_STAGES = ("deterministic_s", "robust_s", "validation_s", "wall_s")
 PIPELINE_LAYOUT = ("devices", "chunk", "resumed_stage", "finished")
@@ -250,6 +260,8 @@ def main(argv=None) -> int:
                         help="skip FOSM with solver_tangents='unrolled'")  # fmt: skip
     parser.add_argument("--pipeline-run", metavar="DIR", default=None,
                         help="stage times of a `python -m mjx_gait.robust` run")  # fmt: skip
+    parser.add_argument("--mjx-solver", action="store_true",
+                        help="also time the largest batch with MJX's own solver")  # fmt: skip
     parser.add_argument("--json", action="store_true", help="end with one JSON line")
     args = parser.parse_args(argv)
     for k, v in (QUICK if args.quick else FULL).items():
@@ -325,6 +337,29 @@ def main(argv=None) -> int:
               "rollout)")  # fmt: skip
     fig["mjx_rollouts_per_s"] = {str(k): round(v, 3) for k, v in rows.items()}
     section("mjx")
+
+    # the lever of docs/performance.md "A solver for condim-3 contacts": the same batch with
+    # MJX's own constraint solver (the traced-program store is off: its key cannot see this)
+    fig["mjx_own_solver_rollouts_per_s"] = None
+    if args.mjx_solver:
+        from mjx_gait import _mjx
+
+        saved = os.environ.get("MJX_GAIT_STORE_PROGRAMS")
+        os.environ["MJX_GAIT_STORE_PROGRAMS"] = "0"
+        _mjx.VALUES_SOLVER = "mjx"
+        try:
+            dt = timed(mg.make_evaluator(), d_big, floor)
+        finally:
+            _mjx.VALUES_SOLVER = "vectorized"
+            if saved is None:
+                os.environ.pop("MJX_GAIT_STORE_PROGRAMS")
+            else:
+                os.environ["MJX_GAIT_STORE_PROGRAMS"] = saved
+        own = b / dt
+        print(f"MJX  batch {b:5d} with MJX's own solver: {own:8.2f} rollouts/s; the vectorized "
+              f"solver is {rows[b] / own:.2f}x faster")  # fmt: skip
+        fig["mjx_own_solver_rollouts_per_s"] = round(own, 3)
+        section("mjx_own_solver")
 
     # C, raw: mujoco.rollout on the model as loaded (its floor is the nominal one, `floor`)
     ctrl = np.asarray(mg.joint_targets(d_big, m.opt.timestep), dtype=np.float64)

@@ -61,7 +61,22 @@ if getattr(_solver, "jp", None) is jnp:
 
 _unrolled_solve = _solver.solve
 _patch_lock = threading.RLock()
-_patch_depth = 0
+
+
+#: "vectorized" (``mjx_gait._solver``) or "mjx" (MJX's ``solver.solve``), read when a
+#: rollout is traced; benchmarks/throughput.py --mjx-solver times the latter (with the
+#: traced-program store off: its key does not see this switch)
+VALUES_SOLVER = "vectorized"
+
+
+def vectorized_solve(m, d):
+    """The values solver: ``mjx_gait._solver.solve`` (MJX's algorithm in the contact
+    layout) where it applies, MJX's own ``solver.solve`` elsewhere."""
+    if VALUES_SOLVER == "mjx":
+        return _unrolled_solve(m, d)
+    from mjx_gait import _solver as fast
+
+    return fast.solve(m, d)
 
 
 def _fields(d):
@@ -107,13 +122,13 @@ def implicit_solve(m, d):
 
     @jax.custom_jvp
     def solve(dyn):
-        return _fields(_unrolled_solve(*rebuild(dyn)))
+        return _fields(vectorized_solve(*rebuild(dyn)))
 
     @solve.defjvp
     def solve_jvp(primals, tangents):
         (dyn,), (tdyn,) = primals, tangents
         m, d = rebuild(dyn)
-        out = _fields(_unrolled_solve(m, d))
+        out = _fields(vectorized_solve(m, d))
         qacc = out[0]
         zeros = jnp.zeros_like(qacc)
         _, (dg, _, _) = jax.jvp(residual, (dyn, qacc), (tdyn, zeros))
@@ -138,16 +153,10 @@ def implicit_solver_tangents(enabled: bool = True):
     were traced with.  The lock keeps two threads from tracing with the swap
     half done; nested blocks are fine.
     """
-    if not enabled:
-        yield
-        return
-    global _patch_depth
     with _patch_lock:
-        _solver.solve = implicit_solve
-        _patch_depth += 1
+        previous = _solver.solve
+        _solver.solve = implicit_solve if enabled else vectorized_solve
         try:
             yield
         finally:
-            _patch_depth -= 1
-            if _patch_depth == 0:
-                _solver.solve = _unrolled_solve
+            _solver.solve = previous

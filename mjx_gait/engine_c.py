@@ -249,10 +249,10 @@ class CEvaluator:
         out = self(np.asarray(design, dtype=float)[None], np.asarray(env, dtype=float)[None])
         return Outcome(*(None if x is None else x[0] for x in out))
 
-    def batch_map(self, fn, *, name=None):
+    def batch_map(self, fn, *, name=None, chunk="same"):
         raise values_only_error("batch_map (a jitted, sharded map)")
 
-    def cached_map(self, name, fn):
+    def cached_map(self, name, fn, *, chunk="same"):
         raise values_only_error(f"cached_map {name!r} (a jitted, sharded map)")
 
     def run_flat(self, fn_map, *args):

@@ -63,7 +63,10 @@ from mjx_gait.rollout import (
 
 _OWN_PARAMS = (FRICTION, RESTITUTION, SERVO_GAIN)  # parameters whose code the package owns
 _OWN_MAPS = ("values", "jacfwd", "jacfwd-split")  # maps the package builds (stored on disk)
-CPU_CHUNK = 16  #: rollouts vmapped at once per CPU device (benchmarks/throughput.py --chunks)
+CPU_CHUNK = 32  #: rollouts vmapped at once per CPU device (benchmarks/throughput.py --chunks)
+#: at most this many rows per device in the ``jax.jacfwd`` programs (the joint-layout
+#: program hung at 32 rows per device: docs/performance.md "Levers that worked")
+JACOBIAN_CHUNK = 16
 
 
 def default_chunk(devices) -> int | None:
@@ -208,15 +211,23 @@ class Evaluator:
         """Nominal value of each uncertain parameter, (n_params,)."""
         return np.array([p.nominal for p in self.params], dtype=float)
 
-    def cached_map(self, name: str, fn):
-        """``batch_map(fn)`` built once per evaluator under ``name`` (one compile per shape).
+    def cached_map(self, name: str, fn, *, chunk: int | None | str = "same"):
+        """``batch_map(fn, chunk=chunk)`` built once per evaluator under ``name`` (one
+        compile per shape).
 
-        ``name`` must identify ``fn`` for this evaluator: the package's own maps
-        ("values", "jacfwd", "jacfwd-split") are stored on disk under it
+        ``name`` must identify ``fn`` (and ``chunk``) for this evaluator: the package's
+        own maps ("values", "jacfwd", "jacfwd-split") are stored on disk under it
         (``mjx_gait.programs``)."""
         if name not in self._maps:
-            self._maps[name] = self.batch_map(fn, name=name if name in _OWN_MAPS else None)
+            own = name if name in _OWN_MAPS else None
+            self._maps[name] = self.batch_map(fn, name=own, chunk=chunk)
         return self._maps[name]
+
+    @property
+    def jacobian_chunk(self) -> int | None:
+        """Rows per device at once in the ``jax.jacfwd`` programs: ``chunk``, at most
+        ``JACOBIAN_CHUNK`` (None when ``chunk`` is None)."""
+        return None if self.chunk is None else min(self.chunk, JACOBIAN_CHUNK)
 
     def _key_for_storing(self) -> str | None:
         """What, besides the arguments, decides this evaluator's programs; None if
@@ -241,16 +252,18 @@ class Evaluator:
     def n_devices(self) -> int:
         return len(self.devices)
 
-    def batch_map(self, fn, *, name: str | None = None):
+    def batch_map(self, fn, *, name: str | None = None, chunk: int | None | str = "same"):
         """Jit, vmap and shard any per-rollout ``fn(design, env) -> pytree`` over
         a flat batch whose size is a multiple of ``n_devices`` (``run_flat`` pads);
-        each device runs its shard ``self.chunk`` rollouts at a time.
+        each device runs its shard ``chunk`` rollouts at a time (``"same"``:
+        ``self.chunk``).
 
         Returns a ``programs.StoredProgram`` (called like the jitted function).
         ``name`` is for the package's own maps, which are kept traced on disk."""
         spec = PartitionSpec("batch")
+        chunk = self.chunk if isinstance(chunk, str) and chunk == "same" else chunk
         sharded = jax.shard_map(
-            _chunked(fn, self.chunk),
+            _chunked(fn, chunk),
             mesh=self.mesh,
             in_specs=(spec, spec),
             out_specs=spec,

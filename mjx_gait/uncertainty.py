@@ -178,10 +178,12 @@ def values_and_jacobians(designs, u, *, evaluator: Evaluator | None = None, layo
         raise ValueError(f"layout must be 'auto', 'joint' or 'split', got {layout!r}")
     b, n = shape[0], ev.n_params
     if layout == "joint" or (layout == "auto" and b >= ev.n_devices):
-        fn = ev.cached_map("jacfwd", _with_jacobian(ev.rollout))
+        fn = ev.cached_map("jacfwd", _with_jacobian(ev.rollout), chunk=ev.jacobian_chunk)
         out, jac = ev.run_flat(fn, d, e)
         return jax.tree_util.tree_map(np.asarray, out), np.asarray(jac)
-    fn = ev.cached_map("jacfwd-split", _with_directional_derivative(ev.rollout))
+    fn = ev.cached_map(
+        "jacfwd-split", _with_directional_derivative(ev.rollout), chunk=ev.jacobian_chunk
+    )
     basis = jnp.tile(jnp.eye(n, dtype=e.dtype), (b, 1))  # (B n, n)
     ue = jnp.concatenate([jnp.repeat(e, n, axis=0), basis], axis=1)
     out, cols = ev.run_flat(fn, jnp.repeat(d, n, axis=0), ue)

@@ -1,0 +1,140 @@
+"""The vectorized constraint solver (``mjx_gait._solver``) against MJX's own.
+
+Both run the same algorithm; only the order of floating-point sums differs.  On the
+same solver inputs, in float64, on states the rollouts actually meet (walking gaits
+in single and double support, random designs that stumble and fall, three floors),
+nearly every solution is the same to 1e-12.  The exceptions are a last line-search
+step whose cost gain is below the cost's round-off (about 1e-16 relative): one
+solver takes it and the other does not, so the two solutions differ by that step
+(up to 6e-8 relative to the largest acceleration) and have the same cost.
+"""
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+import mjx_gait as mg
+from mjx_gait import _solver, gait, model, rollout
+from mjx_gait._mjx import _solver as mjx_solver_module
+from mjx_gait._mjx import _unrolled_solve, mjx
+
+pytestmark = pytest.mark.x64
+
+
+def _inputs(m, floors, n_steps=300, every=15, seed=0):
+    """Solver inputs (mjx.Data after everything but the solve) along rollouts of the
+    two presets and 4 random designs on each floor (friction, restitution), every
+    ``every`` physics steps: (floors · 6 · n_steps / every) states, one compile."""
+    info = model.robot_info(m)
+    mx0, info = rollout.mjx_model(m, info, jnp.float64)
+    rng = np.random.default_rng(seed)
+    designs = np.concatenate(
+        [
+            np.stack([mg.PRESETS["mjx-sa0"], mg.PRESETS["mjx-ro0"]]),
+            mg.LOWER + rng.random((4, 4, 5)) * (mg.UPPER - mg.LOWER),
+        ]
+    )
+    ctrl = jnp.asarray(gait.joint_targets(designs, m.opt.timestep, n_steps * m.opt.timestep))
+    d0 = rollout.cast_floats(mjx.make_data(mx0, impl="jax"), jnp.float64)
+
+    def model_on(floor):
+        mx = mx0
+        for par, v in zip(rollout.FLOOR, floor, strict=True):
+            mx = par.apply(mx, info, v)
+        return mx
+
+    def run(floor, u):
+        mx = model_on(floor)
+
+        def body(d, ui):
+            d = mjx.step(mx, d.replace(ctrl=ui))
+            return d, d
+
+        states = jax.lax.scan(body, d0, u[:n_steps])[1][every - 1 :: every]
+
+        def before_solve(d):
+            saved = mjx_solver_module.solve
+            mjx_solver_module.solve = lambda m_, d_: d_
+            try:
+                return mjx.forward(mx, d)
+            finally:
+                mjx_solver_module.solve = saved
+
+        pre = jax.vmap(before_solve)(states)
+        ours = jax.vmap(lambda x: _solver.solve(mx, x))(pre)
+        theirs = jax.vmap(lambda x: _unrolled_solve(mx, x))(pre)
+        cost = jax.vmap(
+            lambda x, q: mjx_solver_module.Context.create(mx, x.replace(qacc=q), grad=False).cost
+        )
+        return pre, ours, theirs, cost(pre, ours.qacc), cost(pre, theirs.qacc)
+
+    f = jax.vmap(jax.vmap(run, (None, 0)), (0, None))
+    out = jax.jit(f)(jnp.asarray(floors, jnp.float64), ctrl)
+
+    def flat(x):  # (floors, designs, states, ...) -> (floors · designs · states, ...)
+        return x.reshape((x.shape[0] * x.shape[1] * x.shape[2],) + x.shape[3:])
+
+    pre, ours, theirs = (jax.tree_util.tree_map(flat, t) for t in out[:3])
+    return mx0, pre, ours, theirs, np.asarray(out[3]).ravel(), np.asarray(out[4]).ravel()
+
+
+def _rel(a, b, scale):
+    """Per state: max |a - b| / scale."""
+    a, b = np.asarray(a), np.asarray(b)
+    return np.max(np.abs(a - b) / scale, axis=1)
+
+
+def _assert_same_solutions(ours, theirs, c_ours, c_theirs):
+    q_scale = 1.0 + np.abs(np.asarray(theirs.qacc)).max(axis=1, keepdims=True)
+    f_scale = 1.0 + np.abs(np.asarray(theirs._impl.efc_force)).max(axis=1, keepdims=True)
+    dq = _rel(ours.qacc, theirs.qacc, q_scale)
+    assert np.mean(dq < 1e-12) >= 0.9, np.sort(dq)[-5:]
+    assert dq.max() < 1e-6
+    assert _rel(ours.qfrc_constraint, theirs.qfrc_constraint, q_scale).max() < 1e-6
+    assert _rel(ours._impl.efc_force, theirs._impl.efc_force, f_scale).max() < 1e-6
+    # the same minimum: the cost at our solution is MJX's, to the cost's round-off
+    np.testing.assert_allclose(c_ours, c_theirs, rtol=1e-13, atol=0)
+
+
+def test_vectorized_solver_equals_mjx_solver_on_three_floors():
+    m = mg.load_model()
+    floors = [(0.1, 0.1), (0.06, 0.13), (0.14, 0.07)]  # nominal, slippery, grippy
+    mx, pre, ours, theirs, c_ours, c_theirs = _inputs(m, floors)
+    assert _solver.applies(mx, jax.tree_util.tree_map(lambda x: x[0], pre))
+    touching = np.asarray((pre._impl.contact.dist < 0).sum(axis=1))
+    assert touching.min() <= 4 and touching.max() == 8  # single and double support both met
+    _assert_same_solutions(ours, theirs, c_ours, c_theirs)
+    # and the solutions are not the unconstrained ones: contacts carry load
+    assert np.abs(np.asarray(theirs._impl.efc_force)).max() > 1.0
+
+
+def test_vectorized_solver_with_the_torso_pair_and_without_warm_start():
+    m = mg.load_model(fall_only_pairs="keep")  # 12 contacts: the torso's 4 as well
+    m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART
+    mx, pre, ours, theirs, c_ours, c_theirs = _inputs(m, [(0.1, 0.1)], n_steps=60, every=6)
+    assert pre._impl.contact.dim.size == 12
+    _assert_same_solutions(ours, theirs, c_ours, c_theirs)
+
+
+@pytest.mark.parametrize("change", ["pyramidal", "cg", "one iteration", "joint limit"])
+def test_models_outside_its_case_get_mjx_solver(change, monkeypatch):
+    m = mg.load_model()
+    if change == "pyramidal":
+        m.opt.cone = mujoco.mjtCone.mjCONE_PYRAMIDAL
+    elif change == "cg":
+        m.opt.solver = mujoco.mjtSolver.mjSOL_CG
+    elif change == "one iteration":
+        m.opt.iterations = 1
+    else:  # a limit row before the contact rows
+        m.jnt_limited[1] = 1
+        m.jnt_range[1] = (-0.5, 0.5)
+    mx, _ = rollout.mjx_model(m, model.robot_info(m))
+    d = mjx.make_data(mx, impl="jax")
+    assert not _solver.applies(mx, d)
+    monkeypatch.setattr("mjx_gait._mjx._unrolled_solve", lambda m_, d_: "MJX's solve")
+    assert _solver.solve(mx, d) == "MJX's solve"
+    m0 = mg.load_model()
+    mx0, _ = rollout.mjx_model(m0, model.robot_info(m0))
+    assert _solver.applies(mx0, mjx.make_data(mx0, impl="jax"))
