@@ -268,6 +268,18 @@ def solve(m, d):
         from mjx_gait._mjx import _unrolled_solve  # MJX's own, whatever is patched in
 
         return _unrolled_solve(m, d)
+    st = _solve_state(m, d)
+    return d.tree_replace(
+        {
+            "qfrc_constraint": st["qfrc"],
+            "qacc": st["qacc"],
+            "_impl.efc_force": st["force"].reshape(-1),
+        }
+    )
+
+
+def _solve_state(m, d):
+    """The solver's final state (a dict; ``niter``: Newton iterations run)."""
     p = _Problem(m, d)
     qacc = d.qacc_smooth
     if not m.opt.disableflags & DisableBit.WARMSTART:
@@ -295,11 +307,4 @@ def solve(m, d):
         qacc, ma, jaref = _linesearch(m, p, st, search)
         return update(qacc, jaref, ma, st["cost"], st["niter"] + 1)
 
-    st = jax.lax.while_loop(cond, body, st)
-    return d.tree_replace(
-        {
-            "qfrc_constraint": st["qfrc"],
-            "qacc": st["qacc"],
-            "_impl.efc_force": st["force"].reshape(-1),
-        }
-    )
+    return jax.lax.while_loop(cond, body, st)
