@@ -14,6 +14,9 @@
 3. ``implicit_solver_tangents()``: while a rollout is traced, MJX's constraint
    solver gets tangents from the implicit function theorem instead of being
    differentiated through its Newton and line-search iterations (below).
+4. Every float32 rollout the package traces takes its constraint-solver values
+   from ``mjx_gait._solver`` (MJX's algorithm, vectorized for condim-3 contacts;
+   MJX's own solver for other models and in float64): ``vectorized_solve``.
 """
 
 import contextlib
@@ -31,19 +34,8 @@ with contextlib.redirect_stdout(io.StringIO()):
     from mujoco import mjx  # noqa: F401
     from mujoco.mjx._src import solver as _solver
 
-
-@jax.custom_jvp
-def safe_sqrt(x):
-    """``jnp.sqrt`` with a JVP of 0 where x = 0 (instead of inf · 0 = NaN)."""
-    return jnp.sqrt(x)
-
-
-@safe_sqrt.defjvp
-def _safe_sqrt_jvp(primals, tangents):
-    (x,), (dx,) = primals, tangents
-    y = jnp.sqrt(x)
-    pos = x > 0
-    return y, jnp.where(pos, dx / (2 * jnp.where(pos, y, 1)), jnp.zeros_like(dx))
+from mjx_gait import _solver as vectorized  # before any swap of solver.solve below
+from mjx_gait._solver import safe_sqrt
 
 
 class _JnpWithSafeSqrt(types.ModuleType):
@@ -71,12 +63,17 @@ VALUES_SOLVER = "vectorized"
 
 def vectorized_solve(m, d):
     """The values solver: ``mjx_gait._solver.solve`` (MJX's algorithm in the contact
-    layout) where it applies, MJX's own ``solver.solve`` elsewhere."""
-    if VALUES_SOLVER == "mjx":
-        return _unrolled_solve(m, d)
-    from mjx_gait import _solver as fast
+    layout) where it applies, in float32; MJX's own ``solver.solve`` elsewhere.
 
-    return fast.solve(m, d)
+    float64 is the precision in which derivatives are checked against finite
+    differences and MJX against C MuJoCo, so it keeps MJX's own solver: those
+    checks check MJX itself.  The two solvers' equality is checked in float64
+    directly (``tests/test_solver.py``).  Central differences at 1e-6 in friction
+    sit at the rollouts' noise floor of a few 1e-9 mm, which the two solvers
+    reach by different round-off (docs/performance.md)."""
+    if VALUES_SOLVER == "mjx" or d.qacc.dtype == jnp.float64:
+        return _unrolled_solve(m, d)
+    return vectorized.solve(m, d)
 
 
 def _fields(d):

@@ -29,14 +29,35 @@ way.
 
 from __future__ import annotations
 
+from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
+
+# isort: split
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
+from mujoco.mjx._src import solver as _mjx_solver
 from mujoco.mjx._src import support
 from mujoco.mjx._src.types import ConeType, DisableBit, SolverType
 
 _MINVAL = mujoco.mjMINVAL
+#: MJX's own solver, as imported (mjx_gait._mjx imports this module before it swaps
+#: ``solver.solve`` while a rollout is traced)
+MJX_SOLVE = _mjx_solver.solve
+
+
+@jax.custom_jvp
+def safe_sqrt(x):
+    """``jnp.sqrt`` with a JVP of 0 where x = 0 (instead of inf · 0 = NaN)."""
+    return jnp.sqrt(x)
+
+
+@safe_sqrt.defjvp
+def _safe_sqrt_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    y = jnp.sqrt(x)
+    pos = x > 0
+    return y, jnp.where(pos, dx / (2 * jnp.where(pos, y, 1)), jnp.zeros_like(dx))
 
 
 def applies(m, d) -> bool:
@@ -57,13 +78,6 @@ def applies(m, d) -> bool:
         and np.array_equal(adr, 3 * np.arange(ncon))
         and impl.efc_J.shape[-2] == 3 * ncon
     )
-
-
-def _sqrt(x):
-    # the same value as jnp.sqrt; its JVP is 0 at x = 0 (see mjx_gait._mjx)
-    from mjx_gait._mjx import safe_sqrt
-
-    return safe_sqrt(x)
 
 
 def _norm_rows(x):
@@ -191,7 +205,7 @@ def _linesearch(m, p: _Problem, st, search):
         a = alpha[:, None]
         n = u0 + a * v0
         tsqr = uu + a * (2 * uv + a * vv)
-        t = _sqrt(tsqr)
+        t = safe_sqrt(tsqr)  # as MJX's solver module gets it (mjx_gait._mjx)
         bottom = ((tsqr <= 0) & (n < 0)) | ((tsqr > 0) & ((mu * n + t) <= 0))
         middle = (tsqr > 0) & (n < (mu * t)) & ((mu * n + t) > 0)
         qt = quad_gauss + jnp.sum(bottom[:, :, None] * quad, axis=1)
@@ -265,9 +279,7 @@ def _linesearch(m, p: _Problem, st, search):
 def solve(m, d):
     """``mjx._src.solver.solve`` with the same result; see the module docstring."""
     if not applies(m, d):
-        from mjx_gait._mjx import _unrolled_solve  # MJX's own, whatever is patched in
-
-        return _unrolled_solve(m, d)
+        return MJX_SOLVE(m, d)
     st = _solve_state(m, d)
     return d.tree_replace(
         {

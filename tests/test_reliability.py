@@ -17,6 +17,7 @@ from mjx_gait import checkpoint as ckpt
 from mjx_gait import objective, search
 from mjx_gait import results as res
 from mjx_gait._mjx import mjx
+from mjx_gait.evaluator import CPU_CHUNK
 from mjx_gait.rollout import FLOOR, Parameter, put_model
 
 SA_ARGS = ["--method", "sa", "--iterations", "12", "--seed", "4", "--checkpoint-every", "2"]
@@ -84,7 +85,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_pa
         assert not (folder / ckpt.FILENAME).exists()
         run = json.loads((folder / "run.json").read_text())
         assert run["resumed_from_iteration"] >= 4
-        assert (run["devices"], run["chunk"]) == (2, 16)
+        assert (run["devices"], run["chunk"]) == (2, CPU_CHUNK)
     # a finished run has nothing to resume, and says so
     done = run_module("mjx_gait.sa", "--resume", str(c))
     assert done.returncode == 2 and "this run finished" in done.stderr, done.stderr

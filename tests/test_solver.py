@@ -133,7 +133,7 @@ def test_models_outside_its_case_get_mjx_solver(change, monkeypatch):
     mx, _ = rollout.mjx_model(m, model.robot_info(m))
     d = mjx.make_data(mx, impl="jax")
     assert not _solver.applies(mx, d)
-    monkeypatch.setattr("mjx_gait._mjx._unrolled_solve", lambda m_, d_: "MJX's solve")
+    monkeypatch.setattr("mjx_gait._solver.MJX_SOLVE", lambda m_, d_: "MJX's solve")
     assert _solver.solve(mx, d) == "MJX's solve"
     m0 = mg.load_model()
     mx0, _ = rollout.mjx_model(m0, model.robot_info(m0))
