@@ -366,6 +366,7 @@ def make_evaluator(
         ``FLOOR`` = (friction, restitution)); see ``rollout.Parameter``.
       chunk: rollouts vmapped at once on each device; ``"auto"`` (default):
         ``CPU_CHUNK`` on CPU, the whole shard on GPU; ``None``: never chunk.
+        The ``jax.jacfwd`` programs (FOSM) use at most ``JACOBIAN_CHUNK`` of it.
         Results do not depend on it beyond float rounding.
       solver_tangents: ``"implicit"`` (default) or ``"unrolled"``: how ``jax.jacfwd``
         passes MJX's constraint solver (``rollout.make_rollout``); values do not
