@@ -93,7 +93,6 @@ class _Problem:
     def __init__(self, m, d):
         impl = d._impl
         ncon = impl.contact.dim.size
-        self.nv = m.nv
         self.J = impl.efc_J.reshape(ncon, 3, m.nv)  # (C, 3, nv)
         self.D = impl.efc_D.reshape(ncon, 3)
         self.aref = impl.efc_aref.reshape(ncon, 3)
@@ -153,21 +152,6 @@ def _constraint(p: _Problem, qacc, jaref, ma):
     )
 
 
-def _cost(p: _Problem, qacc):
-    """The constraint + Gauss cost at ``qacc`` (``Context.create(grad=False).cost``)."""
-    jaref = p.jmul(qacc) - p.aref
-    ma = p.M @ qacc
-    u = jaref * p.fri
-    mu, n = p.mu, u[:, 0]
-    t = _norm_rows(u[:, 1:])
-    bottom = ((t <= 0) & (n < 0)) | ((t > 0) & ((mu * n + t) <= 0))
-    middle = (t > 0) & (n < mu * t) & ((mu * n + t) > 0)
-    nmt = n - mu * t
-    cost = 0.5 * jnp.sum(p.D * jaref * jaref * bottom[:, None])
-    cost = cost + 0.5 * jnp.sum(p.dm * nmt * nmt * middle)
-    return cost + 0.5 * jnp.dot(ma - p.qfrc_smooth, qacc - p.qacc_smooth)
-
-
 def _hessian_solve(p: _Problem, cone, grad):
     """``_update_gradient`` (Newton): H⁻¹ grad, H = M + Jᵀ (D·active + H_cone) J."""
     h = p.M + jnp.einsum("cri,crs,csj->ij", p.J, cone, p.J)
@@ -180,8 +164,7 @@ def _linesearch(m, p: _Problem, st, search):
 
     The three trial points of an iteration are evaluated as one batch."""
     jaref, u = st["jaref"], st["u"]
-    smag = jnp.sqrt(jnp.sum(search * search)) * p.trace  # math.norm; 0 only for a 0 search
-    smag = jnp.where(jnp.all(jnp.abs(search) <= 1e-8), 0.0, smag)
+    smag = _norm_rows(search[None])[0] * p.trace
     gtol = m.opt.tolerance * m.opt.ls_tolerance * smag
     mv = p.M @ search
     jv = p.jmul(search)
@@ -295,7 +278,11 @@ def _solve_state(m, d):
     p = _Problem(m, d)
     qacc = d.qacc_smooth
     if not m.opt.disableflags & DisableBit.WARMSTART:
-        cost = jax.vmap(lambda q: _cost(p, q))(jnp.stack((d.qacc_warmstart, d.qacc_smooth)))
+
+        def cost(q):  # Context.create(grad=False).cost; the unused outputs are dropped by XLA
+            return _constraint(p, q, p.jmul(q) - p.aref, p.M @ q)["cost"]
+
+        cost = jax.vmap(cost)(jnp.stack((d.qacc_warmstart, d.qacc_smooth)))
         qacc = jnp.where(cost[0] < cost[1], d.qacc_warmstart, d.qacc_smooth)
 
     def update(qacc, jaref, ma, prev_cost, niter):
