@@ -18,11 +18,23 @@ This is the same algorithm, step for step: the warm start (the cheaper of
 its Cholesky solve (``_update_gradient``), the bracketing line search of
 ``opt.ls_iterations`` steps with its acceptance tolerance (``_linesearch``), and
 the stopping rule (``opt.iterations``, improvement or gradient below
-``opt.tolerance`` scaled by the trace of M).  Only the order of floating-point
-sums differs, so the solution agrees with MJX's to round-off
-(``tests/test_solver.py``).  The line search runs as a ``while_loop`` instead of
-MJX's fixed-length ``scan`` of ``cond``s; a finished lane keeps its values either
-way.
+``opt.tolerance`` scaled by the trace of M), plus one round-off stop (below).
+Otherwise only the order of floating-point sums differs, so the solution agrees
+with MJX's to round-off (``tests/test_solver.py``).  The line search runs as a
+``while_loop`` instead of MJX's fixed-length ``scan`` of ``cond``s; a finished lane
+keeps its values either way.
+
+Stopping.  MJX stops on an iteration limit, or when the cost's improvement or the
+gradient's norm, each divided by the trace of M, falls below ``opt.tolerance``
+(1e-10 for the bundled robot).  In float32 that tolerance is below what the
+gradient ``M qacc - qfrc_smooth - qfrc_constraint`` can resolve, so after the one
+exact Newton step of a typical physics step MJX runs a second iteration that gains
+nothing and then stops on the improvement.  This solver also stops once
+``|grad| < 8 eps (|M qacc| + |qfrc_smooth| + |qfrc_constraint|)``: the gradient is
+then round-off of its own terms and a further step would move ``qacc`` by noise.
+It is the one deliberate difference from MJX; in float64 the floor lies orders of
+magnitude below the tolerance, so there it never decides.  Its effect on outcomes
+is measured in docs/performance.md ("The round-off stop").
 
 ``solve(m, d)`` falls back to MJX's own solver for any model outside that case.
 """
@@ -259,11 +271,16 @@ def _linesearch(m, p: _Problem, st, search):
     return st["qacc"] + search * alpha, st["ma"] + mv * alpha, jaref + jv * alpha
 
 
+#: the round-off stop's factor, in units of the working precision's eps (8: a few
+#: roundings for each of the sums behind the gradient; ``_solve_state``)
+ROUNDOFF_ULPS = 8
+
+
 def solve(m, d):
     """``mjx._src.solver.solve`` with the same result; see the module docstring."""
     if not applies(m, d):
         return MJX_SOLVE(m, d)
-    st = _solve_state(m, d)
+    st = _solve_state(m, d, ROUNDOFF_ULPS)  # read when traced: 0 gives MJX's rule
     return d.tree_replace(
         {
             "qfrc_constraint": st["qfrc"],
@@ -273,8 +290,11 @@ def solve(m, d):
     )
 
 
-def _solve_state(m, d):
-    """The solver's final state (a dict; ``niter``: Newton iterations run)."""
+def _solve_state(m, d, roundoff_ulps: float = ROUNDOFF_ULPS):
+    """The solver's final state (a dict; ``niter``: Newton iterations run).
+
+    ``roundoff_ulps``: the round-off stop's factor (module docstring, "Stopping");
+    0 turns the stop off, which leaves MJX's rule alone."""
     p = _Problem(m, d)
     qacc = d.qacc_smooth
     if not m.opt.disableflags & DisableBit.WARMSTART:
@@ -292,12 +312,18 @@ def _solve_state(m, d):
     jaref = p.jmul(qacc) - p.aref
     st = update(qacc, jaref, p.M @ qacc, jnp.array(jnp.inf, qacc.dtype), jnp.array(0))
 
+    eps = jnp.finfo(qacc.dtype).eps
+
     def cond(st):
         improvement = (st["prev_cost"] - st["cost"]) / p.trace
-        gradient = _norm_rows(st["grad"][None])[0] / p.trace
+        grad = _norm_rows(st["grad"][None])[0]
         done = (st["niter"] >= m.opt.iterations) | (improvement < m.opt.tolerance)
-        done = done | (gradient < m.opt.tolerance)
-        return ~done
+        done = done | (grad / p.trace < m.opt.tolerance)
+        # the round-off stop: grad = M qacc - qfrc_smooth - qfrc_constraint cannot be
+        # resolved below the round-off of its three terms, so a further iteration can
+        # only move qacc by noise (module docstring, "Stopping")
+        floor = _norm_rows(jnp.stack((st["ma"], p.qfrc_smooth, st["qfrc"])))
+        return ~(done | (grad < roundoff_ulps * eps * jnp.sum(floor)))
 
     def body(st):
         # MJX computes H⁻¹ grad at the end of each iteration; here it is computed at the

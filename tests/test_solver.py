@@ -1,6 +1,8 @@
 """The vectorized constraint solver (``mjx_gait._solver``) against MJX's own.
 
-Both run the same algorithm; only the order of floating-point sums differs.  On the
+Both run the same algorithm; only the order of floating-point sums differs, and the
+vectorized one also stops at round-off (its own float32 test below; in float64 the
+stop never decides).  On the
 same solver inputs, in float64, on states the rollouts actually meet (walking gaits
 in single and double support, random designs that stumble and fall, three floors),
 nearly every solution is the same to 1e-12.  The exceptions are a last line-search
@@ -19,8 +21,6 @@ import mjx_gait as mg
 from mjx_gait import _solver, gait, model, rollout
 from mjx_gait._mjx import _solver as mjx_solver_module
 from mjx_gait._mjx import _unrolled_solve, mjx
-
-pytestmark = pytest.mark.x64
 
 
 def _inputs(m, floors, n_steps=300, every=15, seed=0):
@@ -98,10 +98,17 @@ def _assert_same_solutions(ours, theirs, c_ours, c_theirs):
     np.testing.assert_allclose(c_ours, c_theirs, rtol=1e-13, atol=0)
 
 
-def test_vectorized_solver_equals_mjx_solver_on_three_floors():
-    m = mg.load_model()
-    floors = [(0.1, 0.1), (0.06, 0.13), (0.14, 0.07)]  # nominal, slippery, grippy
-    mx, pre, ours, theirs, c_ours, c_theirs = _inputs(m, floors)
+@pytest.fixture(scope="module")
+def three_floors():
+    """Solver inputs and both float64 solutions on the nominal, a slippery and a
+    grippy floor (friction, restitution)."""
+    with jax.enable_x64(True):
+        return _inputs(mg.load_model(), [(0.1, 0.1), (0.06, 0.13), (0.14, 0.07)])
+
+
+@pytest.mark.x64
+def test_vectorized_solver_equals_mjx_solver_on_three_floors(three_floors):
+    mx, pre, ours, theirs, c_ours, c_theirs = three_floors
     assert _solver.applies(mx, jax.tree_util.tree_map(lambda x: x[0], pre))
     touching = np.asarray((pre._impl.contact.dist < 0).sum(axis=1))
     assert touching.min() <= 4 and touching.max() == 8  # single and double support both met
@@ -110,6 +117,31 @@ def test_vectorized_solver_equals_mjx_solver_on_three_floors():
     assert np.abs(np.asarray(theirs._impl.efc_force)).max() > 1.0
 
 
+def test_round_off_stop_saves_iterations_not_accuracy_in_float32(three_floors):
+    """In float32, MJX's ``tolerance`` (1e-10) is below round-off, so its rule ends on
+    an iteration that gains nothing; the round-off stop skips it.  Against the
+    float64 solution of the same states, the stopped float32 solutions are as
+    accurate as MJX's own float32 solver's.  (No x64 mark: the solves are float32;
+    the fixture builds its float64 reference under x64 itself.)"""
+    mx, pre, _, theirs, _, _ = three_floors
+    q64 = np.asarray(theirs.qacc)
+    mx32, pre32 = (rollout.cast_floats(t, jnp.float32) for t in (mx, pre))
+
+    def both(x):
+        stop, plain = _solver._solve_state(mx32, x), _solver._solve_state(mx32, x, 0)
+        return stop["qacc"], stop["niter"], plain["niter"], _unrolled_solve(mx32, x).qacc
+
+    q_stop, n_stop, n_plain, q_mjx = (np.asarray(v) for v in jax.jit(jax.vmap(both))(pre32))
+    assert q_stop.dtype == np.float32 and q_mjx.dtype == np.float32
+    assert n_stop.mean() <= 0.8 * n_plain.mean(), (n_stop.mean(), n_plain.mean())
+    assert np.all(n_stop <= n_plain)
+    scale = 1.0 + np.abs(q64).max(axis=1, keepdims=True)
+    err_stop, err_mjx = _rel(q_stop, q64, scale), _rel(q_mjx, q64, scale)
+    assert err_stop.max() <= 1.5 * err_mjx.max(), (err_stop.max(), err_mjx.max())
+    assert err_stop.mean() <= 1.25 * err_mjx.mean(), (err_stop.mean(), err_mjx.mean())
+
+
+@pytest.mark.x64
 def test_vectorized_solver_with_the_torso_pair_and_without_warm_start():
     m = mg.load_model(fall_only_pairs="keep")  # 12 contacts: the torso's 4 as well
     m.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_WARMSTART
@@ -118,6 +150,7 @@ def test_vectorized_solver_with_the_torso_pair_and_without_warm_start():
     _assert_same_solutions(ours, theirs, c_ours, c_theirs)
 
 
+@pytest.mark.x64
 @pytest.mark.parametrize("change", ["pyramidal", "cg", "one iteration", "joint limit"])
 def test_models_outside_its_case_get_mjx_solver(change, monkeypatch):
     m = mg.load_model()
