@@ -331,35 +331,15 @@ def main(argv=None) -> int:
         # batch 256); the timed call then loads the program from JAX's persistent cache
         if args.quick:
             ev.map.lower(*ev.flatten(dd, floor)[:2]).compile()
+        if bb == b:  # timed below, interleaved with C: the ratio's two sides see one load
+            if not args.quick:
+                jax.block_until_ready(ev(dd, floor))
+            continue
         dt = timed(ev, dd, floor, warm=not args.quick)
         rows[bb] = bb / dt
         print(f"MJX  batch {bb:5d}: {rows[bb]:8.2f} rollouts/s  ({dt / bb * 1e3:8.1f} ms per "
               "rollout)")  # fmt: skip
-    fig["mjx_rollouts_per_s"] = {str(k): round(v, 3) for k, v in rows.items()}
     section("mjx")
-
-    # the lever of docs/performance.md "A solver for condim-3 contacts": the same batch with
-    # MJX's own constraint solver (the traced-program store is off: its key cannot see this)
-    fig["mjx_own_solver_rollouts_per_s"] = None
-    if args.mjx_solver:
-        from mjx_gait import _mjx
-
-        saved = os.environ.get("MJX_GAIT_STORE_PROGRAMS")
-        os.environ["MJX_GAIT_STORE_PROGRAMS"] = "0"
-        _mjx.VALUES_SOLVER = "mjx"
-        try:
-            dt = timed(mg.make_evaluator(), d_big, floor)
-        finally:
-            _mjx.VALUES_SOLVER = "vectorized"
-            if saved is None:
-                os.environ.pop("MJX_GAIT_STORE_PROGRAMS")
-            else:
-                os.environ["MJX_GAIT_STORE_PROGRAMS"] = saved
-        own = b / dt
-        print(f"MJX  batch {b:5d} with MJX's own solver: {own:8.2f} rollouts/s; the vectorized "
-              f"solver is {rows[b] / own:.2f}x faster")  # fmt: skip
-        fig["mjx_own_solver_rollouts_per_s"] = round(own, 3)
-        section("mjx_own_solver")
 
     # C, raw: mujoco.rollout on the model as loaded (its floor is the nominal one, `floor`)
     ctrl = np.asarray(mg.joint_targets(d_big, m.opt.timestep), dtype=np.float64)
@@ -375,11 +355,18 @@ def main(argv=None) -> int:
     c_rollout.rollout(m, datas, init[:2], ctrl[:2])  # warm the thread pools
     for e in (c_ev, c_es):
         e(d_big[: 2 * nthread], floor)
-    c_dt = ce_dt = es_dt = 0.0
-    for _ in range(args.repeats):  # interleaved: a load change on the machine hits all three
+    mjx_dt = c_dt = ce_dt = es_dt = 0.0
+    pairs = []  # MJX / C of each repeat's own two calls
+    for _ in range(args.repeats):  # interleaved: a load change on the machine hits all four
+        t = time.perf_counter()
+        jax.block_until_ready(ev(d_big, floor))
+        t_mjx = time.perf_counter() - t
         t = time.perf_counter()
         c_rollout.rollout(m, datas, init, ctrl)
-        c_dt += (time.perf_counter() - t) / args.repeats
+        t_c = time.perf_counter() - t
+        mjx_dt += t_mjx / args.repeats
+        c_dt += t_c / args.repeats
+        pairs.append(t_c / t_mjx)
         t = time.perf_counter()
         out = c_ev(d_big, floor)
         ce_dt += (time.perf_counter() - t) / args.repeats
@@ -387,11 +374,17 @@ def main(argv=None) -> int:
         out_es = c_es(d_big, floor)
         es_dt += (time.perf_counter() - t) / args.repeats
     c_rate, ce_rate, es_rate = b / c_dt, b / ce_dt, b / es_dt
+    rows[b] = b / mjx_dt
+    print(f"MJX  batch {b:5d}: {rows[b]:8.2f} rollouts/s  ({mjx_dt / b * 1e3:8.1f} ms per "
+          f"rollout; timed in turn with the C calls below, {args.repeats} each)")  # fmt: skip
+    fig["mjx_rollouts_per_s"] = {str(k): round(v, 3) for k, v in sorted(rows.items())}
     print(f"C    batch {b:5d}: {c_rate:8.2f} rollouts/s  ({c_dt / b * 1e3:8.1f} ms per rollout, "
           f"{nthread} threads, mujoco.rollout)")  # fmt: skip
     ratio = rows[b] / c_rate
-    print(f"MJX / C at batch {b}: {ratio:.3f}   (issue 14 target >= 0.5)")
-    fig.update(c_rollouts_per_s=round(c_rate, 3), c_threads=nthread, mjx_over_c=round(ratio, 4))
+    print(f"MJX / C at batch {b}: {ratio:.3f}   (issue 14 target >= 0.5); each repeat's "
+          f"pair: {', '.join(f'{r:.3f}' for r in pairs)}")  # fmt: skip
+    fig.update(c_rollouts_per_s=round(c_rate, 3), c_threads=nthread, mjx_over_c=round(ratio, 4),
+               mjx_over_c_pairs=[round(r, 4) for r in pairs])  # fmt: skip
 
     ce_ratio = ce_rate / c_rate
     print(f"C engine, make_evaluator(engine='c'), batch {b}: {ce_rate:8.2f} rollouts/s "
@@ -430,7 +423,30 @@ def main(argv=None) -> int:
     c_ev.close()
     c_es.close()
     del out, out_es, ctrl, init
-    section("c")
+    section("c")  # includes the largest MJX batch, timed in turn with C
+
+    # the lever of docs/performance.md "A solver for condim-3 contacts": the same batch with
+    # MJX's own constraint solver (the traced-program store is off: its key cannot see this)
+    fig["mjx_own_solver_rollouts_per_s"] = None
+    if args.mjx_solver:
+        from mjx_gait import _mjx
+
+        saved = os.environ.get("MJX_GAIT_STORE_PROGRAMS")
+        os.environ["MJX_GAIT_STORE_PROGRAMS"] = "0"
+        _mjx.VALUES_SOLVER = "mjx"
+        try:
+            dt = timed(mg.make_evaluator(), d_big, floor)
+        finally:
+            _mjx.VALUES_SOLVER = "vectorized"
+            if saved is None:
+                os.environ.pop("MJX_GAIT_STORE_PROGRAMS")
+            else:
+                os.environ["MJX_GAIT_STORE_PROGRAMS"] = saved
+        own = b / dt
+        print(f"MJX  batch {b:5d} with MJX's own solver: {own:8.2f} rollouts/s; the vectorized "
+              f"solver is {rows[b] / own:.2f}x faster")  # fmt: skip
+        fig["mjx_own_solver_rollouts_per_s"] = round(own, 3)
+        section("mjx_own_solver")
 
     bf = args.fosm_batch
     d = designs(bf)
