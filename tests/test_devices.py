@@ -95,3 +95,38 @@ def test_two_processes_with_jax_distributed_give_the_single_process_result(tmp_p
     got = json.loads(out.read_text())
     assert got["processes"] == 2 and len(got["devices"]) == 2
     _assert_same(got["2-processes"], reference, "2 processes")
+
+
+_FULL_CHUNK_CODE = """
+import json, sys
+from mjx_gait import runtime
+runtime.configure()
+import numpy as np
+import mjx_gait as mg
+ev = mg.make_evaluator(n_output_steps=15)
+rng = np.random.default_rng(0)
+d = mg.LOWER + rng.random((2 * ev.n_devices * ev.chunk, 4, 5)) * (mg.UPPER - mg.LOWER)
+out = ev(d, [0.1, 0.1])
+json.dump({"devices": ev.n_devices, "chunk": ev.chunk, "batch": len(d),
+           "finite": bool(np.isfinite(np.asarray(out.y_d)).all())}, open(sys.argv[1], "w"))
+"""
+
+
+@pytest.mark.slow
+def test_values_program_at_its_full_chunk_on_two_devices_completes(tmp_path):
+    """The values programs run ``CPU_CHUNK`` (32) rows per device, above the 16 at which
+    the joint ``jacfwd`` program stalls on 2 devices with every thread idle
+    (docs/performance.md, "The jacfwd stall at 32 rows per device").  Two full chunks
+    per device, 2 devices, in a child process: a stall here fails on the timeout with
+    this message instead of wedging the suite."""
+    out = tmp_path / "chunk.json"
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-c", _FULL_CHUNK_CODE, str(out)],
+            env=_env(2), capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+    except subprocess.TimeoutExpired:
+        pytest.fail("the values program at 32 rows per device on 2 devices stalled (600 s)")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    got = json.loads(out.read_text())
+    assert got == {"devices": 2, "chunk": 32, "batch": 128, "finite": True}
