@@ -290,7 +290,7 @@ def solve(m, d):
     )
 
 
-def _solve_state(m, d, roundoff_ulps: float = ROUNDOFF_ULPS):
+def _solve_state(m, d, roundoff_ulps: float):
     """The solver's final state (a dict; ``niter``: Newton iterations run).
 
     ``roundoff_ulps``: the round-off stop's factor (module docstring, "Stopping");

@@ -2,13 +2,13 @@
 
 Both run the same algorithm; only the order of floating-point sums differs, and the
 vectorized one also stops at round-off (its own float32 test below; in float64 the
-stop never decides).  On the
-same solver inputs, in float64, on states the rollouts actually meet (walking gaits
-in single and double support, random designs that stumble and fall, three floors),
-nearly every solution is the same to 1e-12.  The exceptions are a last line-search
-step whose cost gain is below the cost's round-off (about 1e-16 relative): one
-solver takes it and the other does not, so the two solutions differ by that step
-(up to 6e-8 relative to the largest acceleration) and have the same cost.
+stop never decides). On the same solver inputs, in float64, on states the rollouts
+actually meet (walking gaits in single and double support, random designs that
+stumble and fall, three floors), nearly every solution is the same to 1e-12. The
+exceptions are a last line-search step whose cost gain is below the cost's round-off
+(about 1e-16 relative): one solver takes it and the other does not, so the two
+solutions differ by that step (up to 6e-8 relative to the largest acceleration) and
+have the same cost.
 """
 
 import jax
@@ -128,7 +128,8 @@ def test_round_off_stop_saves_iterations_not_accuracy_in_float32(three_floors):
     mx32, pre32 = (rollout.cast_floats(t, jnp.float32) for t in (mx, pre))
 
     def both(x):
-        stop, plain = _solver._solve_state(mx32, x), _solver._solve_state(mx32, x, 0)
+        stop = _solver._solve_state(mx32, x, _solver.ROUNDOFF_ULPS)
+        plain = _solver._solve_state(mx32, x, 0)
         return stop["qacc"], stop["niter"], plain["niter"], _unrolled_solve(mx32, x).qacc
 
     q_stop, n_stop, n_plain, q_mjx = (np.asarray(v) for v in jax.jit(jax.vmap(both))(pre32))
