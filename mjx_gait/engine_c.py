@@ -45,6 +45,7 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from mjx_gait import floor as floor_lib
+from mjx_gait.engine import ParamsMixin
 from mjx_gait.gait import joint_targets
 from mjx_gait.inputs import check_designs, check_env, is_tracer
 from mjx_gait.model import FLOOR_GEOM, floor_pairs, robot_info
@@ -125,7 +126,7 @@ def _heading(q: np.ndarray) -> np.ndarray:
     return _atan2(-2 * (x * y - w * z), 1 - 2 * (x * x + z * z)).astype(np.float64)
 
 
-class CEvaluator:
+class CEvaluator(ParamsMixin):
     """Evaluate designs × floors in C MuJoCo (``mujoco.rollout``), float64, values only.
 
     Build with ``make_evaluator(engine="c")``; call like ``Evaluator``:
@@ -153,6 +154,7 @@ class CEvaluator:
     """
 
     engine = ENGINE
+    gives_jacobians = False
     n_devices = 1
     chunk = None
     solver_tangents = None
@@ -205,14 +207,6 @@ class CEvaluator:
 
     # -- the Evaluator interface -------------------------------------------------
 
-    @property
-    def n_params(self) -> int:
-        return len(self.params)
-
-    @property
-    def nominal(self) -> np.ndarray:
-        """Nominal value of each uncertain parameter, (n_params,)."""
-        return np.array([p.nominal for p in self.params], dtype=float)
 
     def flatten(self, designs, env):
         """Validated (N, 4, 5) designs and (N, n) floors of the flat batch, plus the

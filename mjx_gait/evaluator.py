@@ -49,6 +49,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_gait import programs
+from mjx_gait.engine import ParamsMixin
 from mjx_gait.inputs import check_designs, check_env, is_tracer  # noqa: F401  (re-exported)
 from mjx_gait.model import load_model, robot_info
 from mjx_gait.rollout import (
@@ -121,7 +122,7 @@ def _outside_package_stacklevel() -> int:
     return level
 
 
-class Evaluator:
+class Evaluator(ParamsMixin):
     """Evaluate designs × floors in MJX.  Build with ``make_evaluator``.
 
     Attributes:
@@ -134,7 +135,11 @@ class Evaluator:
       devices: the devices the batch is split over.
 
     ``Evaluator.from_rollout`` wraps any other rollout function the same way.
+    It satisfies ``engine.Evaluator`` (engine "jax", with Jacobians).
     """
+
+    engine = "jax"
+    gives_jacobians = True
 
     def __init__(
         self,
@@ -202,14 +207,6 @@ class Evaluator:
         self.chunk = None if chunk is None else int(chunk)
         self._maps = {}  # further batch maps (e.g. values + Jacobians), built on first use
 
-    @property
-    def n_params(self) -> int:
-        return len(self.params)
-
-    @property
-    def nominal(self) -> np.ndarray:
-        """Nominal value of each uncertain parameter, (n_params,)."""
-        return np.array([p.nominal for p in self.params], dtype=float)
 
     def cached_map(self, name: str, fn, *, chunk: int | None | str = "same"):
         """``batch_map(fn, chunk=chunk)`` built once per evaluator under ``name`` (one

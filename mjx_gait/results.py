@@ -299,3 +299,17 @@ def outcome_dict(o) -> dict:
 
 def design_list(design) -> list:
     return [[round(float(v), 6) for v in row] for row in np.asarray(design)]
+
+
+def robust_feasible_best(doc) -> dict | None:
+    """The robust stage's best entry of a robust results document when that stage found a
+    robust-feasible design; None otherwise (no robust stage, or nothing feasible)."""
+    rob = doc.get("robust")
+    return rob["best"] if rob and rob["best"]["feasible"] else None
+
+
+def final_best(doc) -> dict:
+    """The design a robust run delivers: the robust best if it is feasible, else the
+    deterministic best (its ``best`` entry: design, outcome, feasible, ...).  The one home of
+    this rule: the command, the validation, the figures and the reports call it."""
+    return robust_feasible_best(doc) or doc["deterministic"]["best"]

@@ -43,7 +43,7 @@ import numpy as np
 
 from mjx_gait import floor as floor_lib
 from mjx_gait._mjx import implicit_solver_tangents, mjx
-from mjx_gait.gait import DURATION_S, joint_targets
+from mjx_gait.gait import joint_targets
 from mjx_gait.model import (
     FLOOR_GEOM,
     RobotInfo,
@@ -51,35 +51,18 @@ from mjx_gait.model import (
     floor_pairs,
     min_floor_clearance_m,
 )
+from mjx_gait.outcome import (  # noqa: F401  (Outcome and the constants re-exported)
+    FALL_HEIGHT_M,
+    FALL_TILT_DEG,
+    N_OUTPUT_STEPS,
+    OUTPUT_DT_S,
+    Outcome,
+)
 
-OUTPUT_DT_S = 0.02  #: the paper's step [s]
-N_OUTPUT_STEPS = int(round(DURATION_S / OUTPUT_DT_S))  #: 240
-FALL_HEIGHT_M = 0.12  #: pelvis below 120 mm (standing: 215.9 mm) = fallen
-FALL_TILT_DEG = 50.0  #: torso tilted more than 50° from vertical = fallen
 SOLVER_TANGENTS = ("implicit", "unrolled")  #: ``make_rollout(solver_tangents=)``
 #: Distance [m] from the floor that a geom must keep in every state the fall rules pass
 #: (beyond its pair's margin) for its floor pair to be fall-only (``fall_only_pairs``).
 FALL_ONLY_CLEARANCE_M = 0.03
-
-
-class Outcome(NamedTuple):
-    """Outputs of a rollout (docs/model.md).  Leaves are shaped like the batch.
-
-    Fields:
-      y_d: forward displacement of the hip centre [mm] (+Y, the walking distance).
-      x_d: sideways displacement of the hip centre [mm] (+X, the robot's right).
-      r_d: change of heading [deg], positive = turned left (counter-clockwise from above).
-      z_h: hip height above the floor at the end [mm].
-      n_s: completed 0.02 s steps before a fall (240 = success), int32.
-      com: centre-of-mass trajectory [mm], (..., 240, 3), or None if not requested.
-    """
-
-    y_d: jax.Array
-    x_d: jax.Array
-    r_d: jax.Array
-    z_h: jax.Array
-    n_s: jax.Array
-    com: jax.Array | None = None
 
 
 def put_model(m: mujoco.MjModel, dtype=jnp.float32, drop_pairs=()) -> mjx.Model:

@@ -143,10 +143,9 @@ def _with_directional_derivative(rollout):
 
 def _require_jax(ev, what: str) -> None:
     """Jacobians come from ``jax.jacfwd``: refuse an evaluator of another engine (one line)."""
-    engine = getattr(ev, "engine", "jax")
-    if engine != "jax":
+    if not ev.gives_jacobians:
         raise ValueError(
-            f"{what} needs jax.jacfwd through the rollout; engine={engine!r} gives values only: "
+            f"{what} needs jax.jacfwd through the rollout; engine={ev.engine!r} gives values only: "
             'use make_evaluator(engine="jax")'
         )
 
@@ -212,6 +211,15 @@ def fosm(
     u, s = _mean_sigma(ev, mean, sigma)
     out, jac = values_and_jacobians(designs, u, evaluator=ev, layout=layout)
     return fosm_from(out, jac, u, s, ev.n_output_steps)
+
+
+def values_and_jacobians_each(designs, u, *, evaluator: Evaluator | None = None):
+    """``values_and_jacobians`` one design a call, concatenated: the shape a search's
+    single proposals compiled already (no new program for B designs)."""
+    d = np.asarray(designs, float)
+    parts = [values_and_jacobians(d[i : i + 1], u, evaluator=evaluator) for i in range(len(d))]
+    out = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *[p[0] for p in parts])
+    return out, np.concatenate([p[1] for p in parts])
 
 
 def fosm_from(out, jac, u, sigma, n_steps: int) -> FOSM:
@@ -351,7 +359,7 @@ def monte_carlo(
     parts = []
     for i in range(0, len(samples), per):
         block = samples[i : i + per]
-        if len(block) < per and getattr(ev, "engine", "jax") == "jax":
+        if len(block) < per and ev.gives_jacobians:
             # same shape every call (one compile): pad with the first sample
             block = np.concatenate([block, np.repeat(block[:1], per - len(block), 0)])
         parts.append(jax.tree_util.tree_map(np.asarray, ev(d, block[None])))
@@ -411,6 +419,31 @@ class Estimate(NamedTuple):
     values: Outputs
     n_s: np.ndarray
     method: str
+
+
+def exact_lower(k, n, confidence: float = CONFIDENCE):
+    """One-sided exact (Clopper–Pearson) lower bound of a binomial proportion: k successes
+    of n trials (arrays broadcast), at ``confidence``.  Its coverage is at least
+    ``confidence`` for every true p (Wilson's is not: at k = n it undercovers).  At k = n it
+    is (1 − confidence)^(1/n); at k = 0 it is 0."""
+    from scipy.stats import beta
+
+    if not 0.5 <= confidence < 1:
+        raise ValueError(f"confidence must be in [0.5, 1), got {confidence}")
+    k, n = np.asarray(k, float), np.asarray(n, float)
+    if np.any(n < 1) or np.any(k < 0) or np.any(k > n):
+        raise ValueError("exact_lower needs 0 <= k <= n and n >= 1")
+    with np.errstate(invalid="ignore"):
+        lo = beta.ppf(1 - confidence, np.maximum(k, 1e-300), n - k + 1)
+    return np.where(k > 0, np.clip(lo, 0.0, 1.0), 0.0)
+
+
+def exact_interval(k, n, level: float = 0.95):
+    """Two-sided exact (Clopper–Pearson) interval ``(lo, hi)`` of a binomial proportion at
+    ``level`` (each tail (1 − level)/2)."""
+    tail = 1 - (1 - float(level)) / 2
+    k, n = np.asarray(k, float), np.asarray(n, float)
+    return exact_lower(k, n, tail), 1.0 - exact_lower(n - k, n, tail)
 
 
 def wilson_lower(k, n, confidence: float = CONFIDENCE):
