@@ -1,0 +1,359 @@
+"""Global sensitivity and tolerance of a design's outputs to an error model (docs/real-robot.md).
+
+Engine-free: every function takes a *vectorised model* ``f(X) -> Y``, X (N, D) in the error
+model's units (``mjx_gait.errormodel``), Y (N, k) (or (N,)), called ONCE per sample set (or once
+per refinement round of the tolerance search) — how the batched evaluator is meant to run them.
+A 0/1 feasibility column is an output like any other.
+
+* ``sobol_indices`` — first-order S1 and total ST Sobol indices per output and per group, from
+  SALib's Saltelli/Sobol sampling (N (G + 2) rows; N (2G + 2) with second order) and
+  ``SALib.analyze.sobol`` (Saltelli 2010 for S1, Jansen for ST), with their bootstrap
+  confidence half-widths.
+* ``morris_screen`` — Morris elementary effects (μ, μ*, σ) per output and group, r (G + 1) rows.
+* ``tolerance`` — per group, the largest σ scale s at which the feasible fraction stays
+  ≥ target, on common samples scaled by s (monotone in practice, reproducible), with the exact
+  (Clopper–Pearson) interval at that σ.
+
+Groups: ``"factor"`` (one group per factor: the 10 servo offsets are one), ``"column"`` (each
+column its own group), or a sequence giving each column's group name.
+
+Both SALib methods sample the error model's *unit cube* (one uniform per column) and map the
+points through ``ErrorModel.from_unit`` (the inverse CDFs), so every distribution of an error
+model works and SALib's own ``dists`` are not needed; a SALib problem dict is accepted too and
+sampled in its own space.  Morris samples the quantile range [tail, 1 − tail] (its levels 0 and
+1 would be ±∞ for a normal); its μ* is in output units per sweep of that range (SALib's
+Δy/Δ with Δ a fraction of the range).
+
+The command planned on top of this (issue 25, not written yet)::
+
+    python -m mjx_gait.sensitivity --design D [--uncertainty hobby|paper|FILE]
+
+    model = errormodel.load(args.uncertainty)
+    f = lambda X: stack(y_d, x_d, r_d, feasible)(evaluator(design, X))  # one batched call
+    s = sobol_indices(f, model, n=256, outputs=("y_d", "x_d", "r_d", "feasible"))
+    m = morris_screen(f, model, trajectories=32, outputs=...)
+    t = tolerance(lambda X: f(X)[:, 3], model, n=1024)
+    # table (s.ranking(...)), bar figure of s.S1/s.ST, tolerance table, results JSON
+    # (s.to_dict(), m.to_dict(), [r.to_dict() for r in t], model.to_dict())
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjx_gait.errormodel import ErrorModel
+
+
+@dataclass(frozen=True)
+class _Setup:
+    problem: dict
+    names: tuple  # group (or column) names the indices are reported for
+    to_x: object  # unit (or problem) points → X for f
+
+
+def _group_list(model: ErrorModel, groups) -> list | None:
+    if isinstance(groups, str):
+        if groups == "factor":
+            return list(model.groups)
+        if groups == "column":
+            return None
+        raise ValueError(
+            f"groups must be 'factor', 'column' or one name per column, got {groups!r}"
+        )
+    groups = [str(g) for g in groups]
+    if len(groups) != model.D:
+        raise ValueError(f"groups has {len(groups)} names, the error model has {model.D} columns")
+    return groups
+
+
+def _setup(model, groups, bounds=(0.0, 1.0)) -> _Setup:
+    if isinstance(model, dict):  # a SALib problem in its own space
+        problem = dict(model)
+        if groups == "column":
+            problem.pop("groups", None)
+        elif not isinstance(groups, str):
+            problem["groups"] = list(groups)
+        names = tuple(dict.fromkeys(problem.get("groups") or problem["names"]))
+        return _Setup(problem, names, lambda U: U)
+    if not isinstance(model, ErrorModel):
+        raise ValueError(f"model must be an ErrorModel or a SALib problem dict, got {type(model)}")
+    glist = _group_list(model, groups)
+    problem = {"num_vars": model.D, "names": list(model.columns),
+               "bounds": [list(bounds)] * model.D}  # fmt: skip
+    if glist is not None:
+        problem["groups"] = glist
+    names = tuple(dict.fromkeys(glist)) if glist is not None else model.columns
+    return _Setup(problem, names, model.from_unit)
+
+
+def _outputs(Y, n_rows: int, outputs) -> tuple[np.ndarray, tuple]:
+    Y = np.asarray(Y, float)
+    if Y.ndim == 1:
+        Y = Y[:, None]
+    if Y.ndim != 2 or Y.shape[0] != n_rows:
+        raise ValueError(f"f must return (N, k) or (N,) for N = {n_rows} rows, got {Y.shape}")
+    if not np.all(np.isfinite(Y)):
+        raise ValueError("f returned non-finite values (NaN or inf)")
+    names = tuple(outputs) if outputs is not None else tuple(f"y{i}" for i in range(Y.shape[1]))
+    if len(names) != Y.shape[1]:
+        raise ValueError(f"{len(names)} output names for {Y.shape[1]} output columns")
+    return Y, names
+
+
+@dataclass(frozen=True)
+class SobolIndices:
+    """Sobol indices, arrays (k outputs, G groups); ``constant[j]``: output j did not vary
+    (its indices are 0, not NaN)."""
+
+    names: tuple
+    outputs: tuple
+    S1: np.ndarray
+    S1_conf: np.ndarray
+    ST: np.ndarray
+    ST_conf: np.ndarray
+    constant: np.ndarray
+    n_base: int
+    n_evaluations: int
+
+    def ranking(self, output=0, by: str = "ST") -> list[tuple[str, float]]:
+        """(group, index) pairs, largest first."""
+        j = self.outputs.index(output) if isinstance(output, str) else int(output)
+        v = getattr(self, by)[j]
+        return [(self.names[i], float(v[i])) for i in np.argsort(-v, kind="stable")]
+
+    def to_dict(self) -> dict:
+        return {"method": "sobol", "names": list(self.names), "outputs": list(self.outputs),
+                **{k: getattr(self, k).tolist() for k in ("S1", "S1_conf", "ST", "ST_conf",
+                                                          "constant")},
+                "n_base": self.n_base, "n_evaluations": self.n_evaluations}  # fmt: skip
+
+
+def sobol_indices(f, model, n: int = 1024, seed: int = 0, groups="factor", outputs=None,
+                  second_order: bool = False, num_resamples: int = 100,
+                  conf_level: float = 0.95) -> SobolIndices:  # fmt: skip
+    """Sobol S1 and ST of every output of ``f`` (module docstring), from ``n`` base samples
+    (a power of two) of SALib's Sobol sequence; one call of ``f`` with every row."""
+    from SALib.analyze import sobol as analyze
+    from SALib.sample import sobol as sample
+
+    if int(n) != n or n < 2:
+        raise ValueError(f"n must be a whole number >= 2, got {n}")
+    s = _setup(model, groups)
+    U = sample.sample(s.problem, int(n), calc_second_order=second_order, seed=seed)
+    Y, names = _outputs(f(s.to_x(U)), len(U), outputs)
+    G = len(s.names)
+    out = {k: np.zeros((Y.shape[1], G)) for k in ("S1", "S1_conf", "ST", "ST_conf")}
+    constant = np.zeros(Y.shape[1], bool)
+    for j in range(Y.shape[1]):
+        if np.ptp(Y[:, j]) == 0:
+            constant[j] = True
+            continue
+        r = analyze.analyze(s.problem, Y[:, j], calc_second_order=second_order,
+                            num_resamples=num_resamples, conf_level=conf_level,
+                            seed=seed)  # fmt: skip
+        for k in out:
+            out[k][j] = np.nan_to_num(np.asarray(r[k], float))
+    return SobolIndices(s.names, names, out["S1"], out["S1_conf"], out["ST"], out["ST_conf"],
+                        constant, int(n), len(U))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MorrisIndices:
+    """Morris screen, arrays (k outputs, G groups): μ, μ* (mean |EE|), σ of the EE, and μ*'s
+    bootstrap confidence half-width."""
+
+    names: tuple
+    outputs: tuple
+    mu: np.ndarray
+    mu_star: np.ndarray
+    sigma: np.ndarray
+    mu_star_conf: np.ndarray
+    n_evaluations: int
+
+    def ranking(self, output=0) -> list[tuple[str, float]]:
+        """(group, μ*) pairs, largest first."""
+        j = self.outputs.index(output) if isinstance(output, str) else int(output)
+        v = self.mu_star[j]
+        return [(self.names[i], float(v[i])) for i in np.argsort(-v, kind="stable")]
+
+    def to_dict(self) -> dict:
+        return {"method": "morris", "names": list(self.names), "outputs": list(self.outputs),
+                **{k: getattr(self, k).tolist() for k in ("mu", "mu_star", "sigma",
+                                                          "mu_star_conf")},
+                "n_evaluations": self.n_evaluations}  # fmt: skip
+
+
+def morris_screen(
+    f,
+    model,
+    trajectories: int = 32,
+    seed: int = 0,
+    groups="factor",
+    outputs=None,
+    num_levels: int = 4,
+    tail: float = 0.01,
+    num_resamples: int = 100,
+    conf_level: float = 0.95,
+) -> MorrisIndices:
+    """Morris screen of every output of ``f``: ``trajectories`` one-at-a-time paths over the
+    [tail, 1 − tail] quantile range; one call of ``f``."""  # fmt: skip
+    from SALib.analyze import morris as analyze
+    from SALib.sample import morris as sample
+
+    if int(trajectories) != trajectories or trajectories < 2:
+        raise ValueError(f"trajectories must be a whole number >= 2, got {trajectories}")
+    if not 0 < tail < 0.5:
+        raise ValueError(f"tail must be in (0, 0.5), got {tail}")
+    s = _setup(model, groups, bounds=(tail, 1 - tail))
+    U = sample.sample(s.problem, int(trajectories), num_levels=num_levels, seed=seed)
+    Y, names = _outputs(f(s.to_x(U)), len(U), outputs)
+    G = len(s.names)
+    out = {k: np.zeros((Y.shape[1], G)) for k in ("mu", "mu_star", "sigma", "mu_star_conf")}
+    for j in range(Y.shape[1]):
+        r = analyze.analyze(s.problem, U, Y[:, j], num_resamples=num_resamples,
+                            conf_level=conf_level, num_levels=num_levels,
+                            seed=seed)  # fmt: skip
+        for k in out:
+            out[k][j] = np.nan_to_num(np.asarray(r[k], float))
+    return MorrisIndices(s.names, names, out["mu"], out["mu_star"], out["sigma"],
+                         out["mu_star_conf"], len(U))  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """Tolerance of one group: the largest σ scale ``scale`` found at which the feasible
+    fraction is ≥ target; ``sigma`` (per column of the group, its ``unit``) = scale × σ;
+    ``k`` of ``n`` feasible there, ``interval`` its exact (Clopper–Pearson) interval;
+    ``bracket`` (last scale that held, first that failed; None past ``s_max``); ``status``:
+    ``ok``, ``beyond_max`` (held up to ``s_max``) or ``fails_at_zero`` (the other groups alone
+    break it); ``monotone``: False if a larger scale tried held again."""
+
+    group: str
+    scale: float
+    sigma: tuple
+    unit: str
+    k: int
+    n: int
+    interval: tuple
+    bracket: tuple
+    status: str
+    monotone: bool
+
+    @property
+    def fraction(self) -> float:
+        return self.k / self.n
+
+    def to_dict(self) -> dict:
+        return {"group": self.group, "scale": self.scale, "sigma": list(self.sigma),
+                "unit": self.unit, "k": self.k, "n": self.n, "fraction": self.fraction,
+                "interval": list(self.interval), "bracket": list(self.bracket),
+                "status": self.status, "monotone": self.monotone}  # fmt: skip
+
+
+def tolerance(
+    f,
+    model: ErrorModel,
+    groups=None,
+    target: float = 0.95,
+    n: int = 1024,
+    seed: int = 0,
+    others: str = "nominal",
+    s_max: float = 4.0,
+    points: int = 8,
+    rounds: int = 3,
+    confidence: float | None = None,
+    level: float = 0.95,
+) -> list[Tolerance]:
+    """Per group (``groups``: factor names, default every varying factor), the largest σ scale
+    s ∈ [0, s_max] at which ``f`` (X (N, D) → feasible (N,), 0/1) holds on ≥ ``target`` of
+    ``n`` common samples (``model.unit_sample(n, seed)``, the group's deviations × s, the
+    other groups × 1 (``others="nominal"``) or × 0 (``"zero"``)).
+
+    Search: round 1 tries s = 0 and s_max · 2^−(points−2) … s_max (doubling); each later round
+    tries ``points`` evenly spaced scales inside the bracket (last held, first failed), so
+    ``rounds`` = 3 narrows a doubling bracket to 1/81 of it.  The answer is the largest scale
+    below the first failure.  One call of ``f`` per round, every group's rows together
+    (groups × points × n rows).  ``confidence``: hold on the exact lower bound at that
+    confidence instead of the fraction."""
+    from mjx_gait.uncertainty import exact_interval, exact_lower
+
+    if not isinstance(model, ErrorModel):
+        raise ValueError(f"tolerance needs an ErrorModel, got {type(model)}")
+    if others not in ("nominal", "zero"):
+        raise ValueError(f"others must be 'nominal' or 'zero', got {others!r}")
+    if not 0 < target < 1:
+        raise ValueError(f"target must be in (0, 1), got {target}")
+    if not (s_max > 0 and points >= 2 and rounds >= 1):
+        raise ValueError(f"need s_max > 0, points >= 2, rounds >= 1; got {s_max}, {points}, "
+                         f"{rounds}")  # fmt: skip
+    groups = tuple(model.varying() if groups is None else groups)
+    for g in groups:
+        model.factor(g)  # checks the name
+    base = 1.0 if others == "nominal" else 0.0
+    U = model.unit_sample(n, seed)
+    n = len(U)
+
+    def holds(k):
+        if confidence is None:
+            return k >= target * n
+        return exact_lower(k, n, confidence) >= target
+
+    def run(trials):  # trials: [(group, scale)], one call of f
+        X = np.concatenate([model.from_unit(U, model.scale_vector({g: s}, default=base))
+                            for g, s in trials])  # fmt: skip
+        y = np.asarray(f(X), float)
+        if y.ndim == 2 and y.shape[1] == 1:
+            y = y[:, 0]
+        if y.shape != (len(X),):
+            raise ValueError(f"f must return one feasibility value per row, (N,) for N = "
+                             f"{len(X)}, got {y.shape}")  # fmt: skip
+        if not np.all((y == 0) | (y == 1)):
+            raise ValueError("f must return feasibility as 0/1 (or booleans)")
+        return [int(k) for k in y.reshape(len(trials), n).sum(axis=1)]
+
+    tried = {g: {} for g in groups}  # group -> {scale: k}
+    first = [0.0] + [s_max * 2.0 ** -(points - 2 - i) for i in range(points - 1)]
+    for r in range(rounds):
+        trials = []
+        for g in groups:
+            if r == 0:
+                trials += [(g, s) for s in first]
+                continue
+            lo, hi = _bracket(tried[g], holds)
+            if lo is None or hi is None:  # fails at zero, or holds to s_max
+                continue
+            trials += [(g, lo + (hi - lo) * (i + 1) / (points + 1)) for i in range(points)]
+        if not trials:
+            break
+        for (g, s), k in zip(trials, run(trials), strict=True):
+            tried[g][float(s)] = k
+    out = []
+    std = model.std
+    cols = model.slices()
+    for g in groups:
+        lo, hi = _bracket(tried[g], holds)
+        scales = sorted(tried[g])
+        monotone = not any(holds(tried[g][s]) for s in scales if hi is not None and s > hi)
+        if lo is None:
+            status, scale = "fails_at_zero", 0.0
+        else:
+            status, scale = ("beyond_max" if hi is None else "ok"), lo
+        k = tried[g][scale]
+        lo_i, hi_i = exact_interval(k, n, level)
+        out.append(Tolerance(g, scale, tuple(float(x) for x in scale * std[cols[g]]),
+                             model.factor(g).unit, k, n, (float(lo_i), float(hi_i)),
+                             (lo, hi), status, monotone))  # fmt: skip
+    return out
+
+
+def _bracket(tried: dict, holds) -> tuple:
+    """(largest scale held below the first failure, the first failure); None for either side
+    that does not exist."""
+    lo = None
+    for s in sorted(tried):
+        if not holds(tried[s]):
+            return lo, s
+        lo = s
+    return lo, None

@@ -1,0 +1,165 @@
+"""Global sensitivity (SALib Sobol, Morris) and the tolerance search of mjx_gait.gsa on
+models whose answers are known analytically.  No JAX, no MJX."""
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from mjx_gait import errormodel as em
+from mjx_gait import gsa
+
+PI = np.pi
+
+
+def _model(*specs, name="test"):
+    """An error model of non-catalogue factors: (name, distribution params, size)."""
+    factors = []
+    for fname, params, size in specs:
+        dist = "normal" if "sigma" in params else "uniform"
+        factors.append(em.make_factor(fname, {"distribution": dist, "size": size, **params},
+                                      strict=False))  # fmt: skip
+    return em.ErrorModel(tuple(factors), name)
+
+
+def ishigami(X, a=7.0, b=0.1):
+    return np.sin(X[:, 0]) + a * np.sin(X[:, 1]) ** 2 + b * X[:, 2] ** 4 * np.sin(X[:, 0])
+
+
+ISHIGAMI_S1 = (0.3139, 0.4424, 0.0)
+ISHIGAMI_ST = (0.5576, 0.4424, 0.2437)
+
+
+def test_sobol_indices_of_ishigami():
+    model = _model(*[(f"x{i}", {"low": -PI, "high": PI}, 1) for i in (1, 2, 3)])
+    s = gsa.sobol_indices(ishigami, model, n=2**13, outputs=["y"])
+    assert s.names == ("x1", "x2", "x3") and s.n_evaluations == 2**13 * 5
+    np.testing.assert_allclose(s.S1[0], ISHIGAMI_S1, atol=0.02)
+    np.testing.assert_allclose(s.ST[0], ISHIGAMI_ST, atol=0.02)
+    assert [g for g, _ in s.ranking("y")] == ["x1", "x2", "x3"]
+    # the same through a SALib problem in its own space
+    problem = {"num_vars": 3, "names": ["x1", "x2", "x3"], "bounds": [[-PI, PI]] * 3}
+    p = gsa.sobol_indices(ishigami, problem, n=2**13)
+    np.testing.assert_allclose(p.S1, s.S1, atol=1e-12)
+    np.testing.assert_allclose(p.ST, s.ST, atol=1e-12)
+
+
+def _linear():
+    model = _model(("a", {"mean": 0.0, "sigma": 1.0}, 1),
+                   ("b", {"mean": 0.0, "sigma": 0.5}, 10),
+                   ("c", {"low": 0.0, "high": 10.0}, 1))  # fmt: skip
+    coef = np.concatenate([[3.0], 0.4 * np.arange(1, 11), [0.6]])
+    var = coef**2 * model.std**2
+    return model, coef, var / var.sum()
+
+
+def test_sobol_indices_of_a_linear_model_are_the_variance_shares():
+    model, coef, share = _linear()
+    f = lambda X: X @ coef  # noqa: E731
+    cols = gsa.sobol_indices(f, model, n=2**12, groups="column")
+    assert cols.names == model.columns and len(cols.names) == 12
+    np.testing.assert_allclose(cols.S1[0], share, atol=0.02)
+    np.testing.assert_allclose(cols.ST[0], share, atol=0.02)
+    fac = gsa.sobol_indices(f, model, n=2**12)  # one group per factor: b's ten are one
+    assert fac.names == ("a", "b", "c") and fac.n_evaluations == 2**12 * 5
+    grouped = [share[0], share[1:11].sum(), share[11]]
+    np.testing.assert_allclose(fac.S1[0], grouped, atol=0.02)
+    np.testing.assert_allclose(fac.ST[0], grouped, atol=0.02)
+    assert abs(grouped[1] - share[1:11].max()) > 0.2  # grouping changes the answer
+
+
+def test_sobol_with_feasibility_and_a_constant_output():
+    model, coef, _ = _linear()
+
+    def f(X):  # (N, 3): a linear output, feasibility (0/1), a constant
+        return np.stack([X @ coef, np.abs(X[:, 0]) <= 1.0, np.ones(len(X))], axis=1)
+
+    s = gsa.sobol_indices(f, model, n=2**12, outputs=("y", "feasible", "one"))
+    j = s.outputs.index("feasible")
+    assert s.S1[j, 0] == pytest.approx(1.0, abs=0.05)
+    assert s.ST[j, 0] == pytest.approx(1.0, abs=0.05)
+    assert np.all(np.abs(s.ST[j, 1:]) < 0.02)
+    assert list(s.constant) == [False, False, True]
+    np.testing.assert_array_equal(s.ST[2], 0.0)
+    assert set(s.to_dict()) >= {"S1", "ST", "names", "outputs"}
+
+
+def test_morris_ranks_the_dominant_factor_first():
+    model = _model(*[(f"x{i}", {"low": 0.0, "high": 1.0}, 1) for i in (1, 2, 3)])
+    f = lambda X: 10 * X[:, 0] + X[:, 1] + 0.1 * X[:, 2] ** 2  # noqa: E731
+    m = gsa.morris_screen(f, model, trajectories=16, outputs=["y"])
+    assert [g for g, _ in m.ranking("y")] == ["x1", "x2", "x3"]
+    # linear in x1 over the [tail, 1 − tail] range: μ* = 10 × (1 − 2·tail) per range sweep
+    assert m.mu_star[0, 0] == pytest.approx(10 * 0.98, rel=1e-6)
+    # on the hobby model, per servo and per factor
+    hobby = em.load("hobby")
+    sl = hobby.slices()
+    knee = hobby.columns.index("offset[r_knee]")
+    g = lambda X: 5 * X[:, knee] + X[:, sl["latency"].start] / 10  # noqa: E731
+    per_col = gsa.morris_screen(g, hobby, trajectories=8, groups="column")
+    assert per_col.ranking()[0][0] == "offset[r_knee]"
+    per_fac = gsa.morris_screen(g, hobby, trajectories=8)
+    assert per_fac.names == hobby.factor_names
+    assert [n for n, _ in per_fac.ranking()[:2]] == ["offset", "latency"]
+
+
+def _tol_model():
+    return _model(("x", {"mean": 0.0, "sigma": 1.0}, 1), ("y", {"mean": 0.0, "sigma": 0.45}, 1))
+
+
+def _both_within_one(X):
+    return (np.abs(X[:, 0]) <= 1) & (np.abs(X[:, 1]) <= 1)
+
+
+def test_tolerance_matches_the_analytic_answer():
+    # x ~ N(0, s²): P(|x| <= 1) = 2Φ(1/s) − 1 >= 0.95  ⇔  s <= 1/1.96
+    model = _tol_model()
+    calls = []
+
+    def f(X):
+        calls.append(len(X))
+        return _both_within_one(X)
+
+    zero = gsa.tolerance(f, model, n=4096, rounds=4, others="zero")
+    assert len(calls) == 4 and calls[0] == 2 * 8 * 4096  # one call a round, both groups
+    x, y = zero
+    assert x.group == "x" and x.status == "ok" and x.monotone
+    assert x.scale == pytest.approx(1 / 1.96, abs=3e-3)
+    assert y.sigma[0] == pytest.approx(1 / 1.96, abs=3e-3)  # y's σ in its own unit
+    assert y.scale == pytest.approx(1 / 1.96 / 0.45, abs=1e-2)
+    assert x.k >= 0.95 * x.n and x.interval[0] < x.fraction < x.interval[1]
+    # with y at its nominal spread, x must leave room for y's own failures
+    p_y = 2 * norm.cdf(1 / 0.45) - 1  # 0.974
+    s_x = 1 / norm.ppf((1 + 0.95 / p_y) / 2)
+    nominal = gsa.tolerance(_both_within_one, model, n=4096, rounds=4)
+    assert nominal[0].scale == pytest.approx(s_x, abs=3e-3)
+    assert nominal[0].scale < x.scale - 0.05  # 0.444 < 0.510
+    again = gsa.tolerance(_both_within_one, model, n=4096, rounds=4)
+    assert again == nominal  # reproducible
+    # on the exact lower bound instead of the fraction: a smaller σ
+    lower = gsa.tolerance(_both_within_one, model, groups=["x"], n=4096, rounds=4,
+                          others="zero", confidence=0.9)  # fmt: skip
+    assert lower[0].scale < x.scale
+
+
+def test_tolerance_reports_the_edges():
+    model = _tol_model()
+    always = gsa.tolerance(lambda X: np.ones(len(X), bool), model, n=64, s_max=2.0)
+    assert [t.status for t in always] == ["beyond_max", "beyond_max"]
+    assert always[0].scale == 2.0 and always[0].bracket == (2.0, None)
+    never = gsa.tolerance(lambda X: np.zeros(len(X), bool), model, n=64)
+    assert [t.status for t in never] == ["fails_at_zero"] * 2 and never[0].scale == 0.0
+
+
+def test_bad_input_gives_one_line_errors():
+    model = _tol_model()
+    for call, match in (
+        (lambda: gsa.sobol_indices(lambda X: X[:3, 0], model, n=64), "must return"),
+        (lambda: gsa.sobol_indices(lambda X: X[:, 0], model, n=64, groups=["a"]), "1 names"),
+        (lambda: gsa.morris_screen(lambda X: X[:, 0], model, tail=0.6), "tail"),
+        (lambda: gsa.tolerance(lambda X: X[:, 0], model, n=64), "0/1"),
+        (lambda: gsa.tolerance(_both_within_one, model, groups=["z"], n=64), "no factor"),
+        (lambda: gsa.tolerance(_both_within_one, model, others="mean"), "others"),
+    ):
+        with pytest.raises(ValueError, match=match) as e:
+            call()
+        assert "\n" not in str(e.value)
