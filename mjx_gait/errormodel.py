@@ -339,6 +339,13 @@ class ErrorModel:
         factors = tuple(f.scaled(float(scale.get(f.name, default))) for f in self.factors)
         return ErrorModel(factors, self.name, self.description)
 
+    def only(self, *groups: str) -> ErrorModel:
+        """The model with every group not named held at its nominal (σ × 0), on the same D
+        columns and draws: ``hobby.only("offset")`` is "the servo offsets alone"."""
+        for g in groups:
+            self.factor(g)  # checks the name
+        return self.scaled({g: 0.0 for g in self.factor_names if g not in groups})
+
     def widened(self, factor: float = 1.5) -> ErrorModel:
         """Every σ × ``factor`` (the held-out model of the validation)."""
         out = self.scaled(float(factor))

@@ -116,6 +116,7 @@ class SobolIndices:
     constant: np.ndarray
     n_base: int
     n_evaluations: int
+    S2: np.ndarray | None = None  # (k, G, G) second-order indices (upper triangle), if asked
 
     def ranking(self, output=0, by: str = "ST") -> list[tuple[str, float]]:
         """(group, index) pairs, largest first."""
@@ -127,7 +128,8 @@ class SobolIndices:
         return {"method": "sobol", "names": list(self.names), "outputs": list(self.outputs),
                 **{k: getattr(self, k).tolist() for k in ("S1", "S1_conf", "ST", "ST_conf",
                                                           "constant")},
-                "n_base": self.n_base, "n_evaluations": self.n_evaluations}  # fmt: skip
+                "n_base": self.n_base, "n_evaluations": self.n_evaluations,
+                "S2": None if self.S2 is None else self.S2.tolist()}  # fmt: skip
 
 
 def sobol_indices(f, model, n: int = 1024, seed: int = 0, groups="factor", outputs=None,
@@ -146,6 +148,7 @@ def sobol_indices(f, model, n: int = 1024, seed: int = 0, groups="factor", outpu
     G = len(s.names)
     out = {k: np.zeros((Y.shape[1], G)) for k in ("S1", "S1_conf", "ST", "ST_conf")}
     constant = np.zeros(Y.shape[1], bool)
+    S2 = np.zeros((Y.shape[1], G, G)) if second_order else None
     for j in range(Y.shape[1]):
         if np.ptp(Y[:, j]) == 0:
             constant[j] = True
@@ -155,8 +158,10 @@ def sobol_indices(f, model, n: int = 1024, seed: int = 0, groups="factor", outpu
                             seed=seed)  # fmt: skip
         for k in out:
             out[k][j] = np.nan_to_num(np.asarray(r[k], float))
+        if second_order:
+            S2[j] = np.nan_to_num(np.asarray(r["S2"], float))
     return SobolIndices(s.names, names, out["S1"], out["S1_conf"], out["ST"], out["ST_conf"],
-                        constant, int(n), len(U))  # fmt: skip
+                        constant, int(n), len(U), S2)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -266,7 +271,8 @@ def tolerance(
     confidence: float | None = None,
     level: float = 0.95,
 ) -> list[Tolerance]:
-    """Per group (``groups``: factor names, default every varying factor), the largest σ scale
+    """Per group (``groups``: factor or column names, ``"factor"`` (the default: every varying
+    factor) or ``"column"`` (every varying column: which servo to trim)), the largest σ scale
     s ∈ [0, s_max] at which ``f`` (X (N, D) → feasible (N,), 0/1) holds on ≥ ``target`` of
     ``n`` common samples (``model.unit_sample(n, seed)``, the group's deviations × s, the
     other groups × 1 (``others="nominal"``) or × 0 (``"zero"``)).
@@ -288,10 +294,9 @@ def tolerance(
     if not (s_max > 0 and points >= 2 and rounds >= 1):
         raise ValueError(f"need s_max > 0, points >= 2, rounds >= 1; got {s_max}, {points}, "
                          f"{rounds}")  # fmt: skip
-    groups = tuple(model.varying() if groups is None else groups)
-    for g in groups:
-        model.factor(g)  # checks the name
-    base = 1.0 if others == "nominal" else 0.0
+    targets = _tolerance_groups(model, groups)
+    groups = tuple(targets)
+    base = np.full(model.D, 1.0 if others == "nominal" else 0.0)
     U = model.unit_sample(n, seed)
     n = len(U)
 
@@ -300,9 +305,13 @@ def tolerance(
             return k >= target * n
         return exact_lower(k, n, confidence) >= target
 
+    def scale_of(g, s):
+        v = base.copy()
+        v[targets[g]] = s
+        return v
+
     def run(trials):  # trials: [(group, scale)], one call of f
-        X = np.concatenate([model.from_unit(U, model.scale_vector({g: s}, default=base))
-                            for g, s in trials])  # fmt: skip
+        X = np.concatenate([model.from_unit(U, scale_of(g, s)) for g, s in trials])
         y = np.asarray(f(X), float)
         if y.ndim == 2 and y.shape[1] == 1:
             y = y[:, 0]
@@ -330,8 +339,7 @@ def tolerance(
         for (g, s), k in zip(trials, run(trials), strict=True):
             tried[g][float(s)] = k
     out = []
-    std = model.std
-    cols = model.slices()
+    std, units = model.std, model.units
     for g in groups:
         lo, hi = _bracket(tried[g], holds)
         scales = sorted(tried[g])
@@ -342,9 +350,31 @@ def tolerance(
             status, scale = ("beyond_max" if hi is None else "ok"), lo
         k = tried[g][scale]
         lo_i, hi_i = exact_interval(k, n, level)
-        out.append(Tolerance(g, scale, tuple(float(x) for x in scale * std[cols[g]]),
-                             model.factor(g).unit, k, n, (float(lo_i), float(hi_i)),
+        cols = targets[g]
+        out.append(Tolerance(g, scale, tuple(float(x) for x in scale * std[cols]),
+                             units[cols[0]], k, n, (float(lo_i), float(hi_i)),
                              (lo, hi), status, monotone))  # fmt: skip
+    return out
+
+
+def _tolerance_groups(model: ErrorModel, groups) -> dict[str, np.ndarray]:
+    """Group name → the column indices it scales: ``None`` (every varying factor),
+    ``"factor"``, ``"column"`` (every varying column), or a list of factor and column names."""
+    std = model.std
+    by_factor = {g: np.arange(model.D)[sl] for g, sl in model.slices().items()}
+    by_column = {c: np.array([i]) for i, c in enumerate(model.columns)}
+    if groups is None or groups == "factor":
+        return {g: by_factor[g] for g in model.varying()}
+    if groups == "column":
+        return {c: i for c, i in by_column.items() if std[i[0]] > 0}
+    if isinstance(groups, str):
+        groups = [groups]
+    out = {}
+    for g in groups:
+        if g not in by_factor and g not in by_column:
+            raise ValueError(f"no factor or column {g!r} in error model {model.name!r}; "
+                             f"factors: {', '.join(model.factor_names)}")  # fmt: skip
+        out[g] = by_factor.get(g, by_column.get(g))
     return out
 
 

@@ -198,3 +198,17 @@ def test_import_is_cheap():
                           timeout=120)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["False", "False", "False"]
+
+
+def test_only_holds_the_other_groups_at_their_nominal():
+    model = em.load("hobby")
+    alone = model.only("offset")
+    X, X1 = alone.sample(128, 3), model.sample(128, 3)
+    sl = model.slices()["offset"]
+    np.testing.assert_array_equal(X[:, sl], X1[:, sl])
+    rest = np.delete(X, np.r_[sl], 1)
+    np.testing.assert_array_equal(rest, np.broadcast_to(np.delete(model.nominal, np.r_[sl]),
+                                                        rest.shape))  # fmt: skip
+    assert alone.varying() == ("offset",)
+    with pytest.raises(ValueError, match="no factor"):
+        model.only("offsets")

@@ -163,3 +163,31 @@ def test_bad_input_gives_one_line_errors():
         with pytest.raises(ValueError, match=match) as e:
             call()
         assert "\n" not in str(e.value)
+
+
+def test_tolerance_per_column_finds_the_servo_to_trim():
+    hobby = em.load("hobby")
+    knee = hobby.columns.index("offset[l_knee]")
+    feasible = lambda X: np.abs(X[:, knee]) <= 1.0  # noqa: E731  only the left knee matters
+    per_col = gsa.tolerance(feasible, hobby, groups="column", n=1024, rounds=3, s_max=4.0)
+    by = {t.group: t for t in per_col}
+    assert len(per_col) == hobby.D  # every column varies in hobby
+    assert by["offset[l_knee]"].status == "ok" and by["offset[l_knee]"].unit == "deg"
+    # |offset| <= 1° with offset ~ N(0, (0.5 s)²): s <= 2 / 1.96
+    assert by["offset[l_knee]"].scale == pytest.approx(2 / 1.96, abs=0.02)
+    assert by["offset[l_knee]"].sigma[0] == pytest.approx(1 / 1.96, abs=0.01)
+    others = [t for g, t in by.items() if g != "offset[l_knee]"]
+    assert all(t.status == "beyond_max" for t in others)
+    # a factor and a column by name; the factor scales all ten offsets together
+    two = gsa.tolerance(feasible, hobby, groups=["offset", "offset[l_knee]"], n=1024)
+    assert two[0].scale == pytest.approx(two[1].scale, abs=0.02) and len(two[0].sigma) == 10
+
+
+def test_second_order_indices_of_a_product():
+    # y = x1 x2 with x ~ U(-1, 1): all variance is the interaction, S12 = 1, S1 = S2 = 0
+    model = _model(*[(f"x{i}", {"low": -1.0, "high": 1.0}, 1) for i in (1, 2)])
+    s = gsa.sobol_indices(lambda X: X[:, 0] * X[:, 1], model, n=2**12, second_order=True)
+    assert s.n_evaluations == 2**12 * (2 * 2 + 2)
+    np.testing.assert_allclose(s.S1[0], 0.0, atol=0.03)
+    np.testing.assert_allclose(s.ST[0], 1.0, atol=0.03)
+    assert s.S2[0, 0, 1] == pytest.approx(1.0, abs=0.05)
