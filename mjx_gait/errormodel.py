@@ -51,6 +51,7 @@ PRESET_DIR = Path(__file__).resolve().parent / "errormodels"
 DISTRIBUTIONS = {"normal": ("mean", "sigma"), "uniform": ("low", "high")}
 SIDES = ("model", "control")
 SUFFIXES = (".toml", ".json")
+MAX_CLIPPED = 1e-3  #: a factor may put at most this probability outside its valid range
 _U_EPS = 1e-12  # the uniform draws are clipped to [eps, 1 − eps] before an inverse CDF
 _INF = math.inf
 
@@ -166,6 +167,24 @@ def _numbers(where: str, key: str, value, size: int) -> tuple:
     return tuple(float(v) for v in vals) * (size if len(vals) == 1 else 1)
 
 
+def _mass_outside(dist: str, params: dict, lo: float, hi: float) -> float:
+    """Largest probability, over the columns, of a draw outside [lo, hi] (at scale 1)."""
+    if dist == "normal":
+        from scipy.stats import norm
+
+        mean, sigma = np.asarray(params["mean"]), np.asarray(params["sigma"])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            p = norm.cdf((lo - mean) / sigma) + norm.sf((hi - mean) / sigma)
+        p = np.where(sigma > 0, p, ((mean < lo) | (mean > hi)).astype(float))
+        return float(np.max(p))
+    a, b = np.asarray(params["low"]), np.asarray(params["high"])
+    width = b - a
+    cut = np.clip(lo - a, 0, width) + np.clip(b - hi, 0, width)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        p = np.where(width > 0, cut / width, ((a < lo) | (a > hi)).astype(float))
+    return float(np.max(p))
+
+
 def make_factor(name: str, spec: dict, *, strict: bool = True, where: str = "") -> Factor:
     """A checked ``Factor`` from one factor table of a file.  ``strict``: ``name`` must be one
     of ``KNOWN`` (its unit, size and side are then fixed); otherwise unit, size, side default
@@ -222,6 +241,13 @@ def make_factor(name: str, spec: dict, *, strict: bool = True, where: str = "") 
     lo, hi = float(clip[0]), float(clip[1])
     if any(not lo <= v <= hi for v in nominal):
         _fail(where, f"nominal {list(nominal)} is outside the valid range [{lo}, {hi}]")
+    outside = _mass_outside(dist, params, lo, hi)
+    if outside > MAX_CLIPPED:
+        _fail(
+            where,
+            f"{outside:.1%} of its draws fall outside the valid range [{lo:g}, {hi:g}] "
+            f"and would be clipped (at most {MAX_CLIPPED:.1%}); narrow the distribution",
+        )
     source = spec.get("source", "")
     if not isinstance(source, str):
         _fail(where, f"source must be text, got {source!r}")

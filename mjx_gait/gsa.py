@@ -15,7 +15,9 @@ A 0/1 feasibility column is an output like any other.
   (Clopper–Pearson) interval at that σ.
 
 Groups: ``"factor"`` (one group per factor: the 10 servo offsets are one), ``"column"`` (each
-column its own group), or a sequence giving each column's group name.
+column its own group), or a sequence giving each column's group name.  Columns with zero spread
+(e.g. the factors ``ErrorModel.only`` holds) get no rows and no index: ``names`` lists the
+groups that vary.
 
 Both SALib methods sample the error model's *unit cube* (one uniform per column) and map the
 points through ``ErrorModel.from_unit`` (the inverse CDFs), so every distribution of an error
@@ -80,12 +82,25 @@ def _setup(model, groups, bounds=(0.0, 1.0)) -> _Setup:
     if not isinstance(model, ErrorModel):
         raise ValueError(f"model must be an ErrorModel or a SALib problem dict, got {type(model)}")
     glist = _group_list(model, groups)
-    problem = {"num_vars": model.D, "names": list(model.columns),
-               "bounds": [list(bounds)] * model.D}  # fmt: skip
+    on = np.flatnonzero(model.std > 0)  # columns held at one value need no rows
+    if on.size == 0:
+        raise ValueError(f"error model {model.name!r} has no column with a nonzero spread")
+    columns = [model.columns[i] for i in on]
+    problem = {"num_vars": on.size, "names": columns, "bounds": [list(bounds)] * on.size}
     if glist is not None:
+        glist = [glist[i] for i in on]
         problem["groups"] = glist
-    names = tuple(dict.fromkeys(glist)) if glist is not None else model.columns
-    return _Setup(problem, names, model.from_unit)
+    names = tuple(dict.fromkeys(glist)) if glist is not None else tuple(columns)
+    if len(names) == 1 and on.size > 1:  # SALib would silently treat the columns as ungrouped
+        raise ValueError(f"only one group varies ({names[0]!r}): its indices are 1 by "
+                         "definition; use groups='column' to rank its columns")  # fmt: skip
+
+    def to_x(U):
+        full = np.full((len(U), model.D), 0.5)  # any u gives a zero-spread column its value
+        full[:, on] = U
+        return model.from_unit(full)
+
+    return _Setup(problem, names, to_x)
 
 
 def _outputs(Y, n_rows: int, outputs) -> tuple[np.ndarray, tuple]:

@@ -162,6 +162,8 @@ BAD = [
     ('colour = "red"\n[friction]\ndistribution = "normal"\nmean = 0.1\nsigma = 0.01\n',
      "unknown key 'colour'"),
     ('[restitution]\ndistribution = "normal"\nmean = 1.5\nsigma = 0.01\n', "outside the valid"),
+    ('[friction]\ndistribution = "normal"\nmean = 0.1\nsigma = 0.05\n', "2.3% of its draws"),
+    ('[latency]\ndistribution = "uniform"\nlow = -1.0\nhigh = 9.0\n', "10.0% of its draws"),
 ]  # fmt: skip
 
 

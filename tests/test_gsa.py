@@ -191,3 +191,23 @@ def test_second_order_indices_of_a_product():
     np.testing.assert_allclose(s.S1[0], 0.0, atol=0.03)
     np.testing.assert_allclose(s.ST[0], 1.0, atol=0.03)
     assert s.S2[0, 0, 1] == pytest.approx(1.0, abs=0.05)
+
+
+def test_held_factors_cost_no_rows():
+    hobby = em.load("hobby")
+    sl = hobby.slices()["offset"]
+    coef = np.arange(1.0, 11.0)
+    f = lambda X: X[:, sl] @ coef  # noqa: E731
+    alone = hobby.only("offset")
+    s = gsa.sobol_indices(f, alone, n=2**10, groups="column")
+    assert s.names == hobby.columns[sl] and s.n_evaluations == 2**10 * (10 + 2)
+    np.testing.assert_allclose(s.ST[0], coef**2 / np.sum(coef**2), atol=0.02)
+    m = gsa.morris_screen(f, alone, trajectories=4, groups="column")
+    assert m.names == hobby.columns[sl] and m.n_evaluations == 4 * (10 + 1)
+    assert m.ranking()[0][0] == "offset[l_ankle_roll]"  # the largest coefficient
+    two = gsa.sobol_indices(f, hobby.only("offset", "latency"), n=2**8)
+    assert two.names == ("offset", "latency") and two.n_evaluations == 2**8 * (2 + 2)
+    # one group of ten: SALib would ungroup it silently, so it is refused
+    for call in (gsa.sobol_indices, gsa.morris_screen):
+        with pytest.raises(ValueError, match="only one group varies"):
+            call(f, alone)
