@@ -211,3 +211,23 @@ def test_held_factors_cost_no_rows():
     for call in (gsa.sobol_indices, gsa.morris_screen):
         with pytest.raises(ValueError, match="only one group varies"):
             call(f, alone)
+
+
+def test_a_direct_monte_carlo_at_the_stated_sigma_lands_in_the_interval():
+    # the done-when check, on the analytic model: fresh samples (another seed) of the
+    # model scaled to the tolerance found give a feasible fraction inside its exact interval
+    model = _tol_model()
+    for t in gsa.tolerance(_both_within_one, model, n=2048, rounds=3):
+        fresh = model.scaled({t.group: t.scale}).sample(2048, seed=99)
+        p = np.mean(_both_within_one(fresh))
+        assert t.interval[0] <= p <= t.interval[1], (t, p)
+
+
+def test_sobol_indices_are_reproducible():
+    model, coef, _ = _linear()
+    a = gsa.sobol_indices(lambda X: X @ coef, model, n=2**9, seed=4)
+    b = gsa.sobol_indices(lambda X: X @ coef, model, n=2**9, seed=4)
+    np.testing.assert_array_equal(a.ST, b.ST)
+    np.testing.assert_array_equal(a.S1_conf, b.S1_conf)
+    c = gsa.sobol_indices(lambda X: X @ coef, model, n=2**9, seed=5)
+    assert not np.array_equal(a.ST, c.ST)
