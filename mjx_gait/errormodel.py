@@ -29,7 +29,8 @@ is, point for point, ``uncertainty.qmc_floors`` of today's pipeline.  A *scale* 
 every column's deviation from its nominal, x_s = nominal + s (x − nominal), on the same
 underlying draws: σ × s exactly, |x_s − nominal| monotone in s (the tolerance search of
 ``mjx_gait.gsa`` relies on this), s = 0 the nominal robot.  Values are then clipped to the
-factor's valid range (``clip``; at the presets' σ the bounds are more than 9 σ away).
+factor's valid range (``clip``; at the presets' spread no draw reaches one: each normal's bound
+is at least 9.9 σ away).
 
 Not wired yet: the engines do not take these factors; ``split`` gives each factor's
 (N, size) block for the code that will apply them.  Imports numpy, and scipy when sampling.
