@@ -6,8 +6,11 @@ with the same functions (``inputs.check_designs``, ``inputs.check_env``, so
 bad input gets the same one-line messages) and returns an ``Outcome`` with the
 same fields, units and fall rules as ``reference.simulate_reference``, computed
 in float64 by ``mujoco.rollout``: one thread per core, one ``MjModel`` copy per
-distinct floor in the batch (its contact pairs carry the floor values), the
-targets of ``gait.joint_targets`` at every physics step.
+distinct env row in the batch (``model_for``: each parameter's ``Parameter.set_model``,
+the C side of the same definition whose ``apply`` the MJX rollout runs), the
+targets of ``gait.joint_targets`` at every physics step.  A parameter without a C
+setter is refused in one line.  The fall rules and the heading are ``mjx_gait.outcome``'s,
+with libm's ``atan2`` as in the reference.  JAX-free: importing it imports no JAX.
 
 How the outputs come out of the recorded states: ``mujoco.rollout`` records
 the full physics state after every physics step; the fall rules are applied
@@ -44,22 +47,13 @@ import mujoco
 import numpy as np
 from mujoco import rollout as mj_rollout
 
-from mjx_gait import floor as floor_lib
+from mjx_gait import outcome  # the fall rules and heading of every engine
 from mjx_gait.engine import ParamsMixin
 from mjx_gait.gait import joint_targets
 from mjx_gait.inputs import check_designs, check_env, is_tracer
-from mjx_gait.model import FLOOR_GEOM, floor_pairs, robot_info
-from mjx_gait.rollout import (
-    FALL_HEIGHT_M,
-    FALL_TILT_DEG,
-    FLOOR,
-    FRICTION,
-    N_OUTPUT_STEPS,
-    OUTPUT_DT_S,
-    RESTITUTION,
-    SERVO_GAIN,
-    Outcome,
-)
+from mjx_gait.model import robot_info
+from mjx_gait.outcome import N_OUTPUT_STEPS, OUTPUT_DT_S, Outcome
+from mjx_gait.params import FLOOR
 
 ENGINE = "c"
 #: rollouts per ``mujoco.rollout`` call (at least 8 per thread): bounds the recorded
@@ -87,43 +81,22 @@ def default_nthread() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _set_friction(m: mujoco.MjModel, v: float) -> None:  # as model.set_floor
-    m.pair_friction[floor_pairs(m), :2] = v
-    m.geom_friction[m.geom(FLOOR_GEOM).id, 0] = v
-
-
-def _set_restitution(m: mujoco.MjModel, v: float) -> None:  # as model.set_floor
-    m.pair_solref[floor_pairs(m)] = np.asarray(floor_lib.solref(float(v)))
-
-
-def _scale_servo_gain(m: mujoco.MjModel, s: float) -> None:  # as rollout.SERVO_GAIN
-    m.actuator_gainprm[:, 0] *= s
-    m.actuator_biasprm[:, 1] *= s
-
-
-#: the uncertain parameters the C engine can set on an ``MjModel``, by identity
-_SETTERS = ((FRICTION, _set_friction), (RESTITUTION, _set_restitution),
-            (SERVO_GAIN, _scale_servo_gain))  # fmt: skip
-
-
-def _setter(p):
-    for q, f in _SETTERS:
-        if p is q:
-            return f
-    names = ", ".join(q.name for q, _ in _SETTERS)
-    raise ValueError(
-        f"engine='c' sets only the parameters {names}; got {getattr(p, 'name', p)!r} "
-        '(use make_evaluator(engine="jax"))'
-    )
+def _check_settable(params) -> None:
+    """A one-line error for a parameter without a C setter (``Parameter.set_model``)."""
+    for p in params:
+        if p.set_model is None:
+            raise ValueError(
+                f"parameter {p.name!r} has no C setter (Parameter.set_model), so engine='c' "
+                'cannot set it; write one or use make_evaluator(engine="jax")'
+            )
 
 
 _atan2 = np.frompyfunc(math.atan2, 2, 1)  # libm's, as the reference (numpy's differs in ulps)
 
 
-def _heading(q: np.ndarray) -> np.ndarray:
-    """Heading [rad] of quaternions (..., 4) (w, x, y, z), as ``reference._heading``."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return _atan2(-2 * (x * y - w * z), 1 - 2 * (x * x + z * z)).astype(np.float64)
+def _libm_atan2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``math.atan2`` element by element, float64."""
+    return _atan2(a, b).astype(np.float64)
 
 
 class CEvaluator(ParamsMixin):
@@ -177,7 +150,7 @@ class CEvaluator(ParamsMixin):
         self.params = tuple(params)
         if not self.params:
             raise ValueError("params must name at least one uncertain parameter")
-        self._setters = tuple(_setter(p) for p in self.params)
+        _check_settable(self.params)
         self.n_output_steps = int(n_output_steps)
         if self.n_output_steps < 1:
             raise ValueError(f"n_output_steps must be >= 1, got {n_output_steps}")
@@ -206,7 +179,6 @@ class CEvaluator(ParamsMixin):
         self._lock = threading.Lock()  # one call at a time: the MjData are shared
 
     # -- the Evaluator interface -------------------------------------------------
-
 
     def flatten(self, designs, env):
         """Validated (N, 4, 5) designs and (N, n) floors of the flat batch, plus the
@@ -260,10 +232,12 @@ class CEvaluator(ParamsMixin):
 
     # -- the simulation ----------------------------------------------------------
 
-    def _model_for(self, values: np.ndarray) -> mujoco.MjModel:
+    def model_for(self, values) -> mujoco.MjModel:
+        """A copy of ``model`` with one env row ``values`` (n_params,) set by each
+        parameter's ``set_model``: the ``MjModel`` that row's rollouts run on."""
         m = copy.copy(self.model)
-        for set_value, v in zip(self._setters, values, strict=True):
-            set_value(m, float(v))
+        for p, v in zip(self.params, values, strict=True):
+            p.set_model(m, float(v))
         return m
 
     def _simulate(self, designs, rows, envs):
@@ -273,7 +247,7 @@ class CEvaluator(ParamsMixin):
         n = len(rows)
         floors, floor_of = np.unique(envs, axis=0, return_inverse=True)
         floor_of = floor_of.reshape(-1)
-        models = [self._model_for(f) for f in floors]
+        models = [self.model_for(f) for f in floors]
         per = min(self.rollouts_per_call, n)
         nstep = self._n_phys + 1  # one step past the end: a warning in the last step shows
         nstate = self._state0.size
@@ -355,11 +329,7 @@ class CEvaluator(ParamsMixin):
         warn_step = np.where(t[rk, f] < prev[rk, f], f, f - 1)  # physics step of the warning
         warn_out = np.where(back.any(axis=1), warn_step // n_sub, n_out)
         with np.errstate(invalid="ignore", over="ignore"):
-            x, y = q[..., 4], q[..., 5]
-            up = 1 - 2 * (x * x + y * y)
-            ok = np.isfinite(q).all(-1) & np.isfinite(v).all(-1)
-            ok &= (q[..., 2] >= FALL_HEIGHT_M) & (up >= math.cos(math.radians(FALL_TILT_DEG)))
-            ok &= np.arange(n_out)[None, :] < warn_out[:, None]
+            ok = outcome.standing(q, v) & (np.arange(n_out)[None, :] < warn_out[:, None])
         return ok, q
 
     def _outputs(self, s: np.ndarray):
@@ -371,8 +341,8 @@ class CEvaluator(ParamsMixin):
         with np.errstate(invalid="ignore", over="ignore"):
             q0 = self._state0[self._qpos_at : self._qpos_at + nq]
             qq = np.concatenate([np.broadcast_to(q0, (k, 1, nq)), q], axis=1)  # (k, J + 1, nq)
-            yaw = _heading(qq[..., 3:7])
-            dyaw = (yaw[:, 1:] - yaw[:, :-1] + math.pi) % (2 * math.pi) - math.pi
+            yaw = outcome.heading(qq[..., 3:7], atan2=_libm_atan2)
+            dyaw = outcome.heading_increment(yaw[:, 1:], yaw[:, :-1])
             acc = np.concatenate([np.zeros((k, 1)), np.cumsum(dyaw, axis=1)], axis=1)
         end = qq[rk, n_s]  # the last good state (the initial one if n_s = 0)
         com = self._com(qq, n_s) if self.trajectory else None

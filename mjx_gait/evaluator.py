@@ -15,7 +15,7 @@ env shape           meaning                                     leaves
 ==================  ==========================================  ===========
 
 With further uncertain parameters (``make_evaluator(params=...)``, see
-``rollout.Parameter``) the last axis holds one value per parameter instead of 2.
+``params.Parameter``) the last axis holds one value per parameter instead of 2.
 
 Internally the B·P (design, floor) pairs are flattened into one batch,
 padded to a multiple of the device count, vmapped, and split over all local
@@ -48,19 +48,14 @@ import mujoco
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
+from mjx_gait import engine as engine_lib
 from mjx_gait import programs
 from mjx_gait.engine import ParamsMixin
 from mjx_gait.inputs import check_designs, check_env, is_tracer  # noqa: F401  (re-exported)
 from mjx_gait.model import load_model, robot_info
-from mjx_gait.rollout import (
-    FLOOR,
-    FRICTION,
-    N_OUTPUT_STEPS,
-    RESTITUTION,
-    SERVO_GAIN,
-    Outcome,
-    make_rollout,
-)
+from mjx_gait.outcome import N_OUTPUT_STEPS, Outcome
+from mjx_gait.params import FLOOR, FRICTION, RESTITUTION, SERVO_GAIN
+from mjx_gait.rollout import make_rollout
 
 _OWN_PARAMS = (FRICTION, RESTITUTION, SERVO_GAIN)  # parameters whose code the package owns
 _OWN_MAPS = ("values", "jacfwd", "jacfwd-split")  # maps the package builds (stored on disk)
@@ -131,7 +126,7 @@ class Evaluator(ParamsMixin):
       rollout: the pure single-rollout function ``rollout(design, env) -> Outcome``
         (``design`` (4, 5) deg, ``env`` (n_params,)), for ``jax.vmap``/``jax.jacfwd``
         in your own studies.
-      params: the uncertain parameters (``rollout.Parameter``) each env row holds.
+      params: the uncertain parameters (``params.Parameter``) each env row holds.
       devices: the devices the batch is split over.
 
     ``Evaluator.from_rollout`` wraps any other rollout function the same way.
@@ -142,17 +137,10 @@ class Evaluator(ParamsMixin):
     gives_jacobians = True
 
     def __init__(
-        self,
-        model: mujoco.MjModel,
-        *,
-        dtype=jnp.float32,
-        trajectory: bool = False,
-        n_output_steps: int = N_OUTPUT_STEPS,
-        devices=None,
-        params=FLOOR,
-        chunk: int | None | str = "auto",
-        solver_tangents: str = "implicit",
-    ):
+        self, model: mujoco.MjModel, *, dtype, trajectory: bool, n_output_steps: int, devices,
+        params, chunk: int | None | str, solver_tangents: str,
+    ):  # fmt: skip
+        """Every option as ``make_evaluator``'s (its defaults are the only ones)."""
         self.model = model
         self.info = robot_info(model)
         self.trajectory = trajectory
@@ -206,7 +194,6 @@ class Evaluator(ParamsMixin):
             raise ValueError(f"chunk must be a whole number >= 1, None or 'auto', got {chunk!r}")
         self.chunk = None if chunk is None else int(chunk)
         self._maps = {}  # further batch maps (e.g. values + Jacobians), built on first use
-
 
     def cached_map(self, name: str, fn, *, chunk: int | None | str = "same"):
         """``batch_map(fn, chunk=chunk)`` built once per evaluator under ``name`` (one
@@ -343,11 +330,12 @@ def make_evaluator(
     engine: str = "jax",
     nthread: int | None = None,
     early_stop: bool = False,
-) -> Evaluator:
+) -> engine_lib.Evaluator:
     """Build the batched evaluator for the bundled robot (or ``model``/``xml_path``).
 
-    ``engine="c"`` returns an ``engine_c.CEvaluator`` instead: the same call and
-    ``Outcome`` computed in C MuJoCo (``mujoco.rollout``, float64, values only; see
+    Both engines satisfy the protocol ``engine.Evaluator`` (docs/api.md): the default
+    returns the MJX ``Evaluator``; ``engine="c"`` an ``engine_c.CEvaluator``: the same call
+    and ``Outcome`` computed in C MuJoCo (``mujoco.rollout``, float64, values only; see
     ``mjx_gait.engine_c``).
 
     Args:
@@ -360,7 +348,7 @@ def make_evaluator(
       devices: devices to shard over (default: ``jax.devices()``, every device of
         every process).
       params: the uncertain parameters each ``env`` row holds (default
-        ``FLOOR`` = (friction, restitution)); see ``rollout.Parameter``.
+        ``FLOOR`` = (friction, restitution)); see ``params.Parameter``.
       chunk: rollouts vmapped at once on each device; ``"auto"`` (default):
         ``CPU_CHUNK`` on CPU, the whole shard on GPU; ``None``: never chunk.
         The ``jax.jacfwd`` programs (FOSM) use at most ``JACOBIAN_CHUNK`` of it.
@@ -375,39 +363,33 @@ def make_evaluator(
         searches that propose many fallers; values equal to solver tolerance, not
         bit for bit; ``engine_c.CEvaluator``).
     """
-    if engine not in ("jax", "c"):
+    if engine not in engine_lib.ENGINES:
         raise ValueError(f"engine must be 'jax' or 'c', got {engine!r}")
-    if engine == "c":
-        from mjx_gait import engine_c  # lazily: it is not needed by the MJX evaluator
-
-        if dtype is not None and jnp.dtype(dtype) != jnp.float64:
-            raise ValueError(f"engine='c' runs in float64 only, got dtype {jnp.dtype(dtype)}")
-        jax_only = {
+    if engine == "c" and dtype is not None and jnp.dtype(dtype) != jnp.float64:
+        raise ValueError(f"engine='c' runs in float64 only, got dtype {jnp.dtype(dtype)}")
+    other = "jax" if engine == "c" else "c"
+    given_options_of = {  # the options of the other engine, and whether each was given
+        "jax": {
             "devices": devices is not None,
             "chunk": not (chunk is None or (isinstance(chunk, str) and chunk == "auto")),
             "solver_tangents": solver_tangents != "implicit",
-        }
-        for name, given in jax_only.items():
-            if given:
-                raise ValueError(f"{name}= is an option of engine='jax', not of engine='c'")
-        model = model if model is not None else load_model(xml_path=xml_path)
+        },
+        "c": {"nthread": nthread is not None, "early_stop": bool(early_stop)},
+    }
+    for name, given in given_options_of[other].items():
+        if given:
+            raise ValueError(f"{name}= is an option of engine='{other}', not of engine='{engine}'")
+    if model is None:
+        model = load_model(xml_path=xml_path)
+    if engine == "c":
+        from mjx_gait import engine_c  # lazily: it is not needed by the MJX evaluator
+
         return engine_c.CEvaluator(
             model, trajectory=trajectory, n_output_steps=n_output_steps, params=params,
             nthread=nthread, early_stop=early_stop,
         )  # fmt: skip
-    if nthread is not None:
-        raise ValueError("nthread= is an option of engine='c', not of engine='jax'")
-    if early_stop:
-        raise ValueError("early_stop= is an option of engine='c', not of engine='jax'")
-    if model is None:
-        model = load_model(xml_path=xml_path)
     return Evaluator(
-        model,
-        dtype=jnp.float32 if dtype is None else dtype,
-        trajectory=trajectory,
-        n_output_steps=n_output_steps,
-        devices=devices,
-        params=params,
-        chunk=chunk,
+        model, dtype=jnp.float32 if dtype is None else dtype, trajectory=trajectory,
+        n_output_steps=n_output_steps, devices=devices, params=params, chunk=chunk,
         solver_tangents=solver_tangents,
-    )
+    )  # fmt: skip

@@ -123,8 +123,28 @@ def _bounds() -> tuple[np.ndarray, np.ndarray]:
     upper = np.where(x > 0, 1.5 * x, 0.0)
     lower[0, 0], upper[0, 0] = -5.0, 5.0  # Eq. 23: a_1
     lower[0, 2], upper[0, 2] = 5.0, 10.0  # Eq. 24: c_1
-    lower[0, [1, 3, 4]] = upper[0, [1, 3, 4]] = 0.0  # Eq. 22: b_1 = d_1 = e_1 = 0
+    rows, cols = zip(*FIXED_ZERO, strict=True)
+    lower[rows, cols] = upper[rows, cols] = 0.0  # Eq. 22: b_1 = d_1 = e_1 = 0
     return lower, upper
+
+
+COEFFS = "abcde"  #: the coefficient letters of a design's columns (Eq. 1)
+#: (row, column) of b_1, d_1, e_1: fixed at 0 by Eq. 22 (GF_1 = a_1 + c_1 sin(ωt))
+FIXED_ZERO = ((0, 1), (0, 3), (0, 4))
+
+
+def fixed_zero_error(design, where: str) -> str | None:
+    """The message for the first of b_1, d_1, e_1 that is not 0 (Eq. 22), or None.
+
+    ``design`` is one (4, 5) design [deg]; ``where`` names it in the message."""
+    for i, j in FIXED_ZERO:
+        v = float(design[i, j])
+        if abs(v) > 1e-9:
+            return (
+                f"{where} GF_{i + 1} {COEFFS[j]}_{i + 1} = {v:g} deg must be 0 "
+                "(Eq. 22: GF_1 = a_1 + c_1 sin(wt))"
+            )
+    return None
 
 
 LOWER, UPPER = _bounds()  #: (4, 5) bounds [deg], Eqs. 23–26
@@ -156,8 +176,9 @@ def gait_function(design, t_s):
     return (d * basis).sum(-1)
 
 
-def _namespace(x):
-    """``jax.numpy`` for a JAX array or tracer, else ``numpy`` (JAX is never imported here)."""
+def array_namespace(x):
+    """``jax.numpy`` for a JAX array or tracer, else ``numpy`` (JAX is never imported for
+    numpy input: it is looked up in ``sys.modules``)."""
     jax = sys.modules.get("jax")
     if jax is not None and isinstance(x, jax.Array):
         import jax.numpy as jnp
@@ -184,7 +205,7 @@ def key_poses(design):
     Returns:
       (..., 17, 10) servo targets [deg] in ``SERVOS`` order (numpy for numpy input).
     """
-    xp = _namespace(design)
+    xp = array_namespace(design)
     design = xp.asarray(design) if xp is not np else np.asarray(design, dtype=float)
     a, b, c, d = (design[..., j][..., None, :] for j in range(4))  # (..., 1, 4)
     k = np.arange(N_CONTROL_POINTS)
@@ -229,7 +250,7 @@ def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATI
     Returns:
       (B, n_physics_steps, 10) targets [rad] (or (n_physics_steps, 10)).
     """
-    xp = _namespace(designs)
+    xp = array_namespace(designs)
     n = int(round(duration_s / timestep_s))
     poses = xp.deg2rad(key_poses(designs))  # (..., 17, 10)
     u = np.arange(n) * (timestep_s / CONTROL_DT_S)  # position in control intervals

@@ -1,18 +1,21 @@
 """Input checks shared by the engines (MJX ``evaluator`` and C ``engine_c``): the
-same bad input gets the same one-line ``ValueError`` whichever engine runs it."""
+same bad input gets the same one-line ``ValueError`` whichever engine runs it.  JAX-free."""
 
 from __future__ import annotations
 
-import jax
+import sys
+
 import numpy as np
 
-from mjx_gait.results import FIXED_ZERO, fixed_zero_error
-from mjx_gait.rollout import FLOOR
+from mjx_gait.gait import FIXED_ZERO, fixed_zero_error
+from mjx_gait.params import FLOOR
 
 
 def is_tracer(x) -> bool:
-    """True for a JAX tracer (a call from inside the user's jit, vmap or jacfwd)."""
-    return isinstance(x, jax.core.Tracer)
+    """True for a JAX tracer (a call from inside the user's jit, vmap or jacfwd); False,
+    without importing JAX, while JAX is not imported (no tracer can exist then)."""
+    jax = sys.modules.get("jax")
+    return jax is not None and isinstance(x, jax.core.Tracer)
 
 
 def check_designs(designs, fixed_zero: bool = True) -> np.ndarray:

@@ -23,6 +23,7 @@ import numpy as np
 from mjx_gait import floor as floor_lib
 from mjx_gait.data import data_dir, default_xml_path  # noqa: F401  (re-exported)
 from mjx_gait.gait import SERVOS
+from mjx_gait.outcome import OUTPUT_DT_S
 
 #: Name of the floor geom whose contact parameters carry friction and restitution.
 FLOOR_GEOM = "floor"
@@ -49,6 +50,7 @@ class RobotInfo(NamedTuple):
     actuator_qposadr: np.ndarray  # (10,) qpos address of each servo's joint
     n_substeps: int  # physics steps per 0.02 s output step
     timestep_s: float
+    floor_geom: int = -1  # the floor geom (its friction carries the floor's too)
 
 
 def floor_pairs(m: mujoco.MjModel) -> np.ndarray:
@@ -57,13 +59,25 @@ def floor_pairs(m: mujoco.MjModel) -> np.ndarray:
     return np.flatnonzero((m.pair_geom1 == fid) | (m.pair_geom2 == fid))
 
 
-def set_floor(m: mujoco.MjModel, friction: float, restitution: float) -> None:
-    """Write friction and restitution into the floor's contact pairs (and geom), in place."""
-    floor_lib.check_floor(friction, restitution)
-    pairs = floor_pairs(m)
-    m.pair_friction[pairs, :2] = friction
-    m.pair_solref[pairs] = np.asarray(floor_lib.solref(float(restitution)))
+def set_friction(m: mujoco.MjModel, friction: float) -> None:
+    """Friction μ_1 (Eq. 12) into the floor's contact pairs (both tangential directions)
+    and the floor geom, in place: ``params.FRICTION.set_model``."""
+    m.pair_friction[floor_pairs(m), :2] = friction
     m.geom_friction[m.geom(FLOOR_GEOM).id, 0] = friction
+
+
+def set_restitution(m: mujoco.MjModel, restitution: float) -> None:
+    """Restitution μ_2 (Eq. 13) into the floor's contact pairs as the calibrated direct
+    solref (``floor.solref``), in place: ``params.RESTITUTION.set_model``."""
+    m.pair_solref[floor_pairs(m)] = np.asarray(floor_lib.solref(float(restitution)))
+
+
+def set_floor(m: mujoco.MjModel, friction: float, restitution: float) -> None:
+    """Check friction and restitution, then write both into the floor's contact pairs (and
+    geom), in place: the setters of ``params.FRICTION`` and ``params.RESTITUTION``."""
+    floor_lib.check_floor(friction, restitution)
+    set_friction(m, friction)
+    set_restitution(m, restitution)
 
 
 def fall_only_mode(m: mujoco.MjModel) -> str:
@@ -110,7 +124,7 @@ LOWEST_POINT_TYPES = tuple(
 def lowest_point_m(m: mujoco.MjModel, geom: int, up) -> np.ndarray:
     """Height [m] of the lowest point of ``geom`` (welded to the pelvis) relative to the
     pelvis origin, for each world-up direction ``up`` (..., 3) written in the pelvis frame
-    (a unit vector; its z is the cosine of the torso tilt, ``rollout.up_z``).
+    (a unit vector; its z is the cosine of the torso tilt, ``outcome.up_z``).
 
     Exact for boxes, spheres, capsules, cylinders and ellipsoids (``LOWEST_POINT_TYPES``):
     the centre's height minus the geom's support depth along ``up``."""
@@ -262,7 +276,7 @@ def _compile_with_text(path: str, name: str, data: str) -> mujoco.MjModel:
     return spec.compile()
 
 
-def robot_info(m: mujoco.MjModel, output_dt_s: float = 0.02) -> RobotInfo:
+def robot_info(m: mujoco.MjModel, output_dt_s: float = OUTPUT_DT_S) -> RobotInfo:
     """Look up the ids the rollout needs, once."""
     n_sub = int(round(output_dt_s / m.opt.timestep))
     if abs(n_sub * m.opt.timestep - output_dt_s) > 1e-9:
@@ -274,4 +288,5 @@ def robot_info(m: mujoco.MjModel, output_dt_s: float = 0.02) -> RobotInfo:
         actuator_qposadr=qadr,
         n_substeps=n_sub,
         timestep_s=float(m.opt.timestep),
+        floor_geom=m.geom(FLOOR_GEOM).id,
     )

@@ -16,14 +16,15 @@ import mujoco
 import numpy as np
 
 from mjx_gait import floor as floor_lib
+from mjx_gait import outcome  # the fall rules and heading of every engine
 from mjx_gait.gait import joint_targets
 from mjx_gait.model import load_model, robot_info, set_floor
-from mjx_gait.rollout import FALL_HEIGHT_M, FALL_TILT_DEG, N_OUTPUT_STEPS, Outcome
+from mjx_gait.outcome import N_OUTPUT_STEPS, OUTPUT_DT_S, Outcome
 
 
 def _heading(quat: np.ndarray) -> float:
-    w, x, y, z = quat
-    return math.atan2(-2 * (x * y - w * z), 1 - 2 * (x * x + z * z))
+    """``outcome.heading`` of one quaternion with libm's ``math.atan2``."""
+    return outcome.heading(quat, atan2=math.atan2)
 
 
 def simulate_reference(
@@ -64,13 +65,12 @@ def simulate_reference(
     info = robot_info(m)
     n_sub = info.n_substeps
     if ctrl is None:
-        duration = n_output_steps * 0.02
+        duration = n_output_steps * OUTPUT_DT_S
         ctrl = joint_targets(np.asarray(design, float), info.timestep_s, duration)  # float64
     ctrl = np.asarray(ctrl, dtype=float)
     if ctrl.shape != (n_output_steps * n_sub, m.nu):
         raise ValueError(f"ctrl must be ({n_output_steps * n_sub}, {m.nu}), got {ctrl.shape}")
     d = mujoco.MjData(m)
-    cos_tilt = math.cos(math.radians(FALL_TILT_DEG))
     start = d.qpos[:3].copy()
     yaw_prev = _heading(d.qpos[3:7])
     yaw_acc = 0.0
@@ -88,12 +88,8 @@ def simulate_reference(
             d.ctrl[:] = ctrl[j * n_sub + i]
             mujoco.mj_step(m, d)
         q = d.qpos
-        w, x, y, _ = q[3:7]
-        up = 1 - 2 * (x * x + y * y)
-        finite = np.all(np.isfinite(q)) and np.all(np.isfinite(d.qvel))
         warned = any(d.warning[w].number for w in bad)
-        ok = finite and not warned and q[2] >= FALL_HEIGHT_M and up >= cos_tilt
-        if not ok:
+        if warned or not outcome.standing(q, d.qvel):
             d.qpos[:], d.qvel[:] = good
             if trajectory:
                 mujoco.mj_kinematics(m, d)
@@ -103,7 +99,7 @@ def simulate_reference(
         n_s += 1
         good = (q.copy(), d.qvel.copy())
         yaw = _heading(q[3:7])
-        yaw_acc += (yaw - yaw_prev + math.pi) % (2 * math.pi) - math.pi
+        yaw_acc += outcome.heading_increment(yaw, yaw_prev)
         yaw_prev = yaw
         if trajectory:
             mujoco.mj_kinematics(m, d)

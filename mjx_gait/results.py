@@ -10,12 +10,16 @@ import tempfile
 
 import numpy as np
 
-from mjx_gait.gait import LOWER, PRESETS, UPPER
+from mjx_gait.gait import (  # COEFFS, FIXED_ZERO, fixed_zero_error: Eq. 22 lives in gait
+    COEFFS,
+    FIXED_ZERO,
+    LOWER,
+    PRESETS,
+    UPPER,
+    fixed_zero_error,
+)
 
 SCHEMA_VERSION = 1  #: version of the results.json layout
-COEFFS = "abcde"
-#: (row, column) of b_1, d_1, e_1: fixed at 0 by Eq. 22 (GF_1 = a_1 + c_1 sin(ωt))
-FIXED_ZERO = ((0, 1), (0, 3), (0, 4))
 #: ``meta.format`` of an exported key-frame file (``mjx_gait.export.FORMAT``; not imported
 #: from there: ``export`` imports this module)
 KEYFRAMES_FORMAT = "mjx_gait.keyframes"
@@ -32,20 +36,6 @@ def versions() -> dict:
     """Installed versions of mjx_gait, mujoco and jax (from the package metadata:
     nothing is imported)."""
     return {name: _dist_version(name) for name in ("mjx_gait", "mujoco", "jax")}
-
-
-def fixed_zero_error(design, where: str) -> str | None:
-    """The message for the first of b_1, d_1, e_1 that is not 0 (Eq. 22), or None.
-
-    ``design`` is one (4, 5) design [deg]; ``where`` names it in the message."""
-    for i, j in FIXED_ZERO:
-        v = float(design[i, j])
-        if abs(v) > 1e-9:
-            return (
-                f"{where} GF_{i + 1} {COEFFS[j]}_{i + 1} = {v:g} deg must be 0 "
-                "(Eq. 22: GF_1 = a_1 + c_1 sin(wt))"
-            )
-    return None
 
 
 def check_design(design, where: str = "design", bounds: bool = True) -> np.ndarray:

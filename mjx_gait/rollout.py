@@ -4,15 +4,13 @@
 that the evaluator vmaps, shards and (later) differentiates with
 ``jax.jacfwd``.  The floor's friction and restitution enter the MJX model as
 traced values (the floor contact pairs' ``pair_friction`` and ``pair_solref``, set by
-the ``FRICTION`` and ``RESTITUTION`` parameters; further ``Parameter``s work the same way).
+the ``apply`` of ``params.FRICTION`` and ``params.RESTITUTION``; further
+``params.Parameter``s work the same way).
 
-Fall rules (they define N_s, the number of completed 0.02 s steps):
-a run fails at the first output step whose end state has a non-finite
-position or velocity, a pelvis (hip-centre) height below ``FALL_HEIGHT_M``,
-or a torso tilt (angle between the torso's up axis and the world's z) beyond
-``FALL_TILT_DEG``.  The state is then frozen at the last good step, so the
-outputs are those of the moment before the fall and NaN never leaves the
-rollout.
+The fall rules, heading and output step are those of ``mjx_gait.outcome``
+(``standing``, ``heading``, ``heading_increment``), shared with the C engines: the state is
+frozen at the last good step, so the outputs are those of the moment before the fall and
+NaN never leaves the rollout.
 
 Contacts that only a fall can make (docs/model.md): a floor pair whose other geom is
 fixed to the pelvis and stays at least ``FALL_ONLY_CLEARANCE_M`` above the floor in
@@ -29,9 +27,6 @@ clearance per second (≥ 3 m/s; ≥ 7.8 m/s for the bundled torso).
 from __future__ import annotations
 
 import dataclasses
-import math
-from collections.abc import Callable
-from typing import NamedTuple
 
 from mjx_gait import _gl  # noqa: F401  (before mujoco: it picks the GL backend)
 
@@ -41,7 +36,6 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 
-from mjx_gait import floor as floor_lib
 from mjx_gait._mjx import implicit_solver_tangents, mjx
 from mjx_gait.gait import joint_targets
 from mjx_gait.model import (
@@ -51,12 +45,24 @@ from mjx_gait.model import (
     floor_pairs,
     min_floor_clearance_m,
 )
-from mjx_gait.outcome import (  # noqa: F401  (Outcome and the constants re-exported)
+from mjx_gait.outcome import (  # noqa: F401  (Outcome, the constants and rules re-exported)
     FALL_HEIGHT_M,
     FALL_TILT_DEG,
     N_OUTPUT_STEPS,
     OUTPUT_DT_S,
     Outcome,
+    heading,
+    heading_increment,
+    standing,
+    up_z,
+)
+from mjx_gait.params import (  # noqa: F401  (re-exported: the parameters live in params)
+    FLOOR,
+    FRICTION,
+    RESTITUTION,
+    SERVO_GAIN,
+    Parameter,
+    torso_mass,
 )
 
 SOLVER_TANGENTS = ("implicit", "unrolled")  #: ``make_rollout(solver_tangents=)``
@@ -134,98 +140,6 @@ def cast_floats(tree, dtype):
     return jax.tree_util.tree_map(f, tree)
 
 
-def _set_friction(mx, floor_pairs, friction):
-    f = jnp.asarray(friction, mx.pair_friction.dtype)
-    return mx.replace(pair_friction=mx.pair_friction.at[np.asarray(floor_pairs), :2].set(f))
-
-
-def _set_restitution(mx, floor_pairs, restitution):
-    dtype = mx.pair_solref.dtype
-    ref = floor_lib.solref(jnp.asarray(restitution, dtype)).astype(dtype)
-    return mx.replace(pair_solref=mx.pair_solref.at[np.asarray(floor_pairs)].set(ref))
-
-
-class Parameter(NamedTuple):
-    """An uncertain model parameter: one entry of the vector ``u`` (the "env") that
-    every rollout takes and that ``jax.jacfwd`` differentiates (docs/model.md, docs/robust.md).
-
-    Fields:
-      name: identifier (used in results and error messages).
-      unit: unit of the value, for tables ("1" = dimensionless).
-      nominal: the paper's / the model's nominal value.
-      apply: ``apply(mx, info, value) -> mx``: the MJX model with the value set
-        (``value`` is a traced scalar; use ``mx.replace``).
-      check: ``check(values) -> None``, raising ``ValueError`` with a one-line
-        message for values the model cannot take (numpy array of any shape).
-
-    Add your own (torso mass, a servo gain, ...) by writing an ``apply`` and
-    passing ``params=FLOOR + (mine,)`` to ``make_evaluator``; FOSM, finite
-    differences and Monte Carlo work unchanged (README "Uncertain parameters").
-    """
-
-    name: str
-    unit: str
-    nominal: float
-    apply: Callable
-    check: Callable | None = None
-
-
-def _check_positive(name):
-    def check(v):
-        v = np.asarray(v, dtype=float)
-        bad = ~np.isfinite(v) | (v <= 0)
-        if np.any(bad):
-            raise ValueError(f"{name} must be finite and > 0, got {v[bad].ravel()[0]:g}")
-
-    return check
-
-
-def _check_restitution(v):
-    floor_lib.check_floor(1.0, v)
-
-
-FRICTION = Parameter(
-    "friction", "1", 0.1, lambda mx, info, v: _set_friction(mx, info.floor_pairs, v),
-    _check_positive("friction"),
-)  # fmt: skip
-"""μ_1: sliding friction coefficient of the floor contacts (docs/model.md)."""
-
-RESTITUTION = Parameter(
-    "restitution", "1", 0.1, lambda mx, info, v: _set_restitution(mx, info.floor_pairs, v),
-    _check_restitution,
-)  # fmt: skip
-"""μ_2: coefficient of restitution of the floor, through the calibrated damping."""
-
-FLOOR = (FRICTION, RESTITUTION)
-"""The paper's uncertain parameters U = (μ_1, μ_2), the default of every evaluator."""
-
-
-def _scale_servo_gain(mx, info, s):
-    """Every servo's kp scaled by ``s`` (position actuator: gain kp, bias −kp·q)."""
-    dtype = mx.actuator_gainprm.dtype
-    s = jnp.asarray(s, dtype)
-    return mx.replace(
-        actuator_gainprm=mx.actuator_gainprm.at[:, 0].multiply(s),
-        actuator_biasprm=mx.actuator_biasprm.at[:, 1].multiply(s),
-    )
-
-
-SERVO_GAIN = Parameter("servo_gain", "1", 1.0, _scale_servo_gain, _check_positive("servo_gain"))
-"""Example of a further parameter: a factor on every servo's stiffness kp (1 = nominal)."""
-
-
-def torso_mass(m: mujoco.MjModel) -> Parameter:
-    """Example of a further parameter: the mass [kg] of the pelvis body (torso, head
-    and arms; nominal from ``m``; its inertia tensor is kept)."""
-    body = m.body("pelvis").id
-
-    def apply(mx, info, v):
-        return mx.replace(body_mass=mx.body_mass.at[body].set(jnp.asarray(v, mx.body_mass.dtype)))
-
-    nominal = float(m.body_mass[body])
-    return Parameter("torso_mass", "kg", nominal, apply, _check_positive("torso mass"))
-
-
 def _batched_like(tree, ref):
     """``tree`` unchanged, bit for bit, but batched wherever ``ref`` is (under
     ``jax.vmap``).  A scan whose initial carry is unbatched makes ``vmap`` trace
@@ -233,21 +147,6 @@ def _batched_like(tree, ref):
     through MJX's solver loops); starting batched, the body is batched once."""
     on = (ref.reshape(-1)[0] == ref.reshape(-1)[0]) | True  # always True, batched like ref
     return jax.tree_util.tree_map(lambda x: jnp.where(on, x, x), tree)
-
-
-def heading(quat):
-    """Heading [rad] of a body with orientation ``quat`` (w, x, y, z): the angle of
-    its forward (+Y) axis projected on the floor, counter-clockwise from +Y."""
-    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    fwd_x = 2 * (x * y - w * z)  # first two entries of R[:, 1]
-    fwd_y = 1 - 2 * (x * x + z * z)
-    return jnp.arctan2(-fwd_x, fwd_y)
-
-
-def up_z(quat):
-    """z component of a body's up (+Z) axis, R[2, 2]: cos of its tilt."""
-    x, y = quat[..., 1], quat[..., 2]
-    return 1 - 2 * (x * x + y * y)
 
 
 def make_rollout(
@@ -293,7 +192,6 @@ def make_rollout(
     d0 = cast_floats(mjx.make_data(mx0, impl="jax", device=_local_device()), dtype)
     n_sub = info.n_substeps
     duration = n_output_steps * OUTPUT_DT_S
-    cos_tilt = math.cos(math.radians(FALL_TILT_DEG))
     pelvis = info.pelvis_body
 
     def rollout(design, env) -> Outcome:
@@ -312,13 +210,10 @@ def make_rollout(
         def output_step(carry, u_block):
             d, alive, n_s, yaw_prev, yaw_acc = carry
             d_new, _ = jax.lax.scan(substep, d, u_block)
-            finite = jnp.all(jnp.isfinite(d_new.qpos)) & jnp.all(jnp.isfinite(d_new.qvel))
-            q = d_new.qpos
-            ok = finite & (q[2] >= FALL_HEIGHT_M) & (up_z(q[3:7]) >= cos_tilt)
-            ok = ok & alive
+            ok = standing(d_new.qpos, d_new.qvel) & alive
             d = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), d_new, d)
             yaw = heading(d.qpos[3:7])
-            dyaw = jnp.mod(yaw - yaw_prev + jnp.pi, 2 * jnp.pi) - jnp.pi
+            dyaw = heading_increment(yaw, yaw_prev)
             carry = (d, ok, n_s + ok.astype(jnp.int32), yaw, yaw_acc + dyaw)
             com = None
             if trajectory:  # kinematics of the new state (after mjx.step xpos lags by a substep)

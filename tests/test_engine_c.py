@@ -10,15 +10,18 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 from conftest import STAND_SWAY, WALKER, blend, outcome_in_batches
 
 import mjx_gait as mg
-from mjx_gait import engine_c, study
+from mjx_gait import engine, engine_c, study
 from mjx_gait import uncertainty as unc
-from mjx_gait.rollout import FLOOR, torso_mass
+from mjx_gait.model import robot_info, set_floor
+from mjx_gait.params import FLOOR, SERVO_GAIN, torso_mass
+from mjx_gait.rollout import mjx_model
 
 # C vs MJX, both float64, full 4.8 s (the tolerances of tests/test_evaluator.py)
 DY_TOL_MM = 2.0
@@ -233,8 +236,9 @@ def test_evaluator_attributes_and_options(evc_short):
         ({"engine": "c", "chunk": 4}, "chunk="),
         ({"engine": "c", "nthread": 0}, "nthread"),
         ({"nthread": 2}, "nthread= is an option of engine='c'"),
-        ({"engine": "c", "params": FLOOR + (torso_mass(ev.model),)}, 'engine="jax"'),
-    ]:
+        ({"engine": "c", "params": FLOOR + (SERVO_GAIN._replace(set_model=None),)},
+         "parameter 'servo_gain' has no C setter"),
+    ]:  # fmt: skip
         with pytest.raises(ValueError, match=match):
             mg.make_evaluator(n_output_steps=10, **kw)
 
@@ -290,3 +294,87 @@ def test_early_stop_gives_the_full_runs_values_bit_for_bit(c_grid):
         np.testing.assert_array_equal(getattr(got, f), getattr(c_grid, f))
     with pytest.raises(ValueError, match="early_stop= is an option of engine='c'"):
         mg.make_evaluator(early_stop=True)
+
+
+def test_both_evaluators_satisfy_the_protocol(evc_short, ev64_short):
+    for ev in (evc_short, ev64_short):
+        assert isinstance(ev, engine.Evaluator)
+        assert ev.engine in engine.ENGINES and ev.n_params == len(ev.params) == 2
+        np.testing.assert_array_equal(ev.nominal, [p.nominal for p in FLOOR])
+    assert (evc_short.engine, evc_short.gives_jacobians) == ("c", False)
+    assert (ev64_short.engine, ev64_short.gives_jacobians) == ("jax", True)
+
+
+@pytest.mark.x64
+def test_both_setters_of_a_parameter_make_the_same_model():
+    """Each of the package's parameters: ``set_model`` on a C ``MjModel`` copy (what
+    ``CEvaluator.model_for`` runs) and ``apply`` on the MJX model give the same model,
+    field for field, at a value away from the nominal; and the C copy really changed
+    (kp and the bias scaled, the pelvis mass set, the floor pairs written)."""
+    m = mg.load_model()
+    info = robot_info(m)
+    mass = torso_mass(m)
+    params = FLOOR + (SERVO_GAIN, mass)
+    values = np.array([0.3, 0.4, 1.3, 1.1 * mass.nominal])
+    ev = mg.make_evaluator(engine="c", params=params, n_output_steps=1, nthread=1)
+    mc = ev.model_for(values)
+    ev.close()
+    pelvis = m.body("pelvis").id
+    np.testing.assert_array_equal(mc.actuator_gainprm[:, 0], 1.3 * m.actuator_gainprm[:, 0])
+    np.testing.assert_array_equal(mc.actuator_biasprm[:, 1], 1.3 * m.actuator_biasprm[:, 1])
+    assert mc.body_mass[pelvis] == 1.1 * mass.nominal != m.body_mass[pelvis]
+    np.testing.assert_array_equal(mc.pair_friction[info.floor_pairs, :2], 0.3)
+    assert np.all(mc.pair_solref[info.floor_pairs, 1] != m.pair_solref[info.floor_pairs, 1])
+    mx0, info_mx = mjx_model(m, info, jnp.float64)
+    mx = mx0
+    for p, v in zip(params, values, strict=True):
+        mx = p.apply(mx, info_mx, jnp.float64(v))
+    want, _ = mjx_model(mc, robot_info(mc), jnp.float64)
+    fields = ("pair_friction", "pair_solref", "actuator_gainprm", "actuator_biasprm",
+              "body_mass", "geom_friction", "body_inertia", "dof_damping")  # fmt: skip
+    for f in fields:
+        np.testing.assert_array_equal(np.asarray(getattr(mx, f)), np.asarray(getattr(want, f)), f)
+    for p, v in zip(params, values, strict=True):  # each one changes the MJX model
+        one = p.apply(mx0, info_mx, jnp.float64(v))
+        assert any(not np.array_equal(np.asarray(getattr(one, g)), np.asarray(getattr(mx0, g)))
+                   for g in fields), p.name  # fmt: skip
+    floor = copy.copy(m)  # the floor's setters are model.set_floor's
+    set_floor(floor, 0.3, 0.4)
+    for f in ("pair_friction", "pair_solref", "geom_friction"):
+        np.testing.assert_array_equal(getattr(mc, f), getattr(floor, f), f)
+
+
+# MJX vs C with a servo gain and a torso mass away from nominal (float64, full 4.8 s)
+GAIN_MASS_DESIGNS = {"mjx-ro0": P["mjx-ro0"], "ro0-0.5": blend(P["mjx-ro0"], 0.5),
+                     "stand-sway": STAND_SWAY}  # fmt: skip
+GAIN_MASS_ENVS = [(0.85, 1.0), (1.15, 1.0), (1.0, 0.9), (1.0, 1.1)]  # (kp factor, mass factor)
+
+
+@pytest.mark.slow
+@pytest.mark.x64
+def test_servo_gain_and_torso_mass_agree_in_mjx_and_c(c_grid):
+    """The non-floor parameters from their one definition: 3 designs x 4 (servo gain,
+    torso mass) rows on the nominal floor give the same N_s in MJX and C and outputs
+    within this file's tolerances, while each row moves Y_d (C) by more than them."""
+    m = mg.load_model()
+    mass = torso_mass(m)
+    params = FLOOR + (SERVO_GAIN, mass)
+    env = np.array([[0.1, 0.1, g, f * mass.nominal] for g, f in GAIN_MASS_ENVS])
+    designs = np.stack(list(GAIN_MASS_DESIGNS.values()))
+    evc = mg.make_evaluator(m, engine="c", params=params)
+    try:
+        c = evc(designs, env[None])
+    finally:
+        evc.close()
+    ev = mg.make_evaluator(m, dtype=jnp.float64, params=params)
+    mjx = jax.tree_util.tree_map(np.asarray, ev(designs, env[None]))
+    np.testing.assert_array_equal(mjx.n_s, c.n_s)
+    assert np.all(c.n_s == 240)
+    for field, tol in (("y_d", DY_TOL_MM), ("x_d", DX_TOL_MM), ("r_d", DR_TOL_DEG)):
+        diff = np.abs(getattr(c, field) - getattr(mjx, field))
+        print(f"MJX vs C with servo gain / torso mass, max |d{field}| {diff.max():.3g}")
+        assert diff.max() < tol, (field, diff.max())
+    nominal = c_grid.y_d[[list(DESIGNS).index(n) for n in GAIN_MASS_DESIGNS], 0]  # (0.1, 0.1)
+    moved = np.abs(c.y_d - nominal[:, None]).max(axis=0)
+    print(f"max |Y_d - nominal| per (gain, mass) row [mm]: {np.round(moved, 2)}")
+    assert np.all(moved > DY_TOL_MM)

@@ -125,6 +125,19 @@ def test_import_mjx_gait_imports_neither_jax_nor_mujoco():
     assert proc.stdout.split() == ["False", "False", "False", "False", "True"]
 
 
+def test_the_c_engines_import_no_jax():
+    """``engine_c`` and ``reference`` take the rules from the JAX-free ``outcome``, the
+    parameters from ``params`` and the checks from ``inputs``: no JAX, no MJX patching."""
+    proc = _fresh(
+        "import sys\nimport mjx_gait.engine_c, mjx_gait.reference, mjx_gait.params\n"
+        "jaxy = ('jax', 'jax.', 'jaxlib', 'mujoco.mjx')\n"
+        "print(sorted(m for m in sys.modules if m.startswith(jaxy)))\n"
+        "print('mujoco' in sys.modules)\n"
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.split() == ["[]", "True"]
+
+
 def test_lazy_face_names_resolve_and_unknown_names_fail():
     for name in mg.__all__:
         assert getattr(mg, name) is not None

@@ -17,22 +17,18 @@ import mjx_gait as mg
 from mjx_gait import floor as floor_lib
 from mjx_gait import model as model_lib
 from mjx_gait._mjx import mjx
-from mjx_gait.rollout import (
-    FALL_HEIGHT_M,
-    FALL_ONLY_CLEARANCE_M,
-    FALL_TILT_DEG,
-    FRICTION,
-    RESTITUTION,
-    fall_only_pairs,
-    mjx_model,
-    put_model,
-    up_z,
-)
+from mjx_gait.outcome import FALL_HEIGHT_M, FALL_TILT_DEG, up_z
+from mjx_gait.params import FRICTION, RESTITUTION
+from mjx_gait.rollout import FALL_ONLY_CLEARANCE_M, fall_only_pairs, mjx_model, put_model
 
-# MJX without the torso pair vs MJX with it (float64, full 4.8 s)
-DY_TOL_MM = 0.5
-DX_TOL_MM = 0.5
-DR_TOL_DEG = 0.1
+# MJX without the torso pair vs MJX with it (float64, full 4.8 s): measured max |Δ| over the
+# 32 gaits 3.3e-7 mm (Y_d), 8.7e-8 mm (X_d), 4.0e-8 deg (R_d) on 2026-12-17 (branch engine,
+# issue 24), 4e-7 mm and 6e-8 deg at cf3059a (docs/model.md): float64 round-off of a solver
+# with fewer rows.  The bounds are 25x the largest measured Y_d/X_d gap and about 17x the
+# largest R_d gap: a pair that changed the dynamics by more than round-off fails them.
+DY_TOL_MM = 1e-5
+DX_TOL_MM = 1e-5
+DR_TOL_DEG = 1e-6
 
 
 def _quat(axis, angle_rad):
@@ -252,7 +248,7 @@ def _max_delta(a, b, rows=slice(None)) -> dict:
 @pytest.mark.x64
 def test_mjx_without_torso_pair_equals_mjx_with_it(agreement):
     """32 gaits, float64, full 4.8 s: dropping the pair changes no N_s and moves Y_d, X_d
-    by < 0.5 mm and R_d by < 0.1° (measured: below 1e-6 mm)."""
+    by < 1e-5 mm and R_d by < 1e-6° (measured: at most 4e-7 mm and 6e-8°; see the bounds)."""
     names, _, drop, keep, _ = agreement
     assert len(names) == 32
     np.testing.assert_array_equal(drop.n_s, keep.n_s)

@@ -1,0 +1,144 @@
+"""The uncertain model parameters, each one definition for both engines (docs/api.md).
+
+A ``Parameter`` is one entry of the vector ``u`` (the "env") that every rollout takes.  It
+carries both setters: ``apply`` writes the value into an MJX model (traced, for
+``jax.jacfwd``), ``set_model`` into a C ``mujoco.MjModel`` copy (in place, float64).  The
+MJX evaluator (``rollout.make_rollout``) calls ``apply``, the C engine
+(``engine_c.CEvaluator``) ``set_model``, and ``model.set_floor`` the floor's own
+``set_model``s, so a parameter defined here behaves the same in both engines.
+
+JAX-free: ``jax.numpy`` is imported inside the MJX setters, when they are traced.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from mjx_gait import floor as floor_lib
+from mjx_gait.model import PELVIS_BODY, set_friction, set_restitution
+
+
+class Parameter(NamedTuple):
+    """An uncertain model parameter: one entry of the env vector ``u`` (docs/api.md,
+    "Uncertain parameters"; docs/robust.md).
+
+    Fields:
+      name: identifier (used in results and error messages).
+      unit: unit of the value, for tables ("1" = dimensionless).
+      nominal: the paper's / the model's nominal value.
+      apply: ``apply(mx, info, value) -> mx``: the MJX model with the value set
+        (``value`` is a traced scalar; use ``mx.replace``; ``info`` is the
+        ``model.RobotInfo`` of the MJX model, whose ``floor_pairs`` index its pairs).
+      check: ``check(values) -> None``, raising ``ValueError`` with a one-line
+        message for values the model cannot take (numpy array of any shape).
+      set_model: ``set_model(m, value) -> None``: the same change written in place
+        into ``m``, a C ``mujoco.MjModel`` copy (``value`` a Python float); None for a
+        parameter of the MJX engine only (``engine="c"`` then refuses it in one line).
+
+    Both setters must make the same model: tests/test_engine_c.py checks the package's
+    own against each other.  Add your own by writing both and passing
+    ``params=FLOOR + (mine,)`` to ``make_evaluator``; FOSM, finite differences and
+    Monte Carlo work unchanged.
+    """
+
+    name: str
+    unit: str
+    nominal: float
+    apply: Callable
+    check: Callable | None = None
+    set_model: Callable | None = None
+
+
+def check_positive(name: str) -> Callable:
+    """A ``Parameter.check`` for values that must be finite and > 0."""
+
+    def check(v):
+        v = np.asarray(v, dtype=float)
+        bad = ~np.isfinite(v) | (v <= 0)
+        if np.any(bad):
+            raise ValueError(f"{name} must be finite and > 0, got {v[bad].ravel()[0]:g}")
+
+    return check
+
+
+def _apply_friction(mx, info, friction):
+    """``model.set_friction`` on an MJX model: the floor pairs and the floor geom."""
+    import jax.numpy as jnp
+
+    f = jnp.asarray(friction, mx.pair_friction.dtype)
+    pairs = np.asarray(info.floor_pairs)
+    return mx.replace(
+        pair_friction=mx.pair_friction.at[pairs, :2].set(f),
+        geom_friction=mx.geom_friction.at[info.floor_geom, 0].set(f.astype(mx.geom_friction.dtype)),
+    )
+
+
+def _apply_restitution(mx, info, restitution):
+    """``model.set_restitution`` on an MJX model: the floor pairs' direct solref."""
+    import jax.numpy as jnp
+
+    dtype = mx.pair_solref.dtype
+    ref = floor_lib.solref(jnp.asarray(restitution, dtype)).astype(dtype)
+    return mx.replace(pair_solref=mx.pair_solref.at[np.asarray(info.floor_pairs)].set(ref))
+
+
+def _check_restitution(v):
+    floor_lib.check_floor(1.0, v)
+
+
+FRICTION = Parameter(
+    "friction", "1", 0.1, _apply_friction, check_positive("friction"), set_friction
+)
+"""μ_1: sliding friction coefficient of the floor contacts (docs/model.md, Eq. 12)."""
+
+RESTITUTION = Parameter(
+    "restitution", "1", 0.1, _apply_restitution, _check_restitution, set_restitution
+)
+"""μ_2: coefficient of restitution of the floor, through the calibrated damping (Eq. 13)."""
+
+FLOOR = (FRICTION, RESTITUTION)
+"""The paper's uncertain parameters U = (μ_1, μ_2), the default of every evaluator."""
+
+
+def _apply_servo_gain(mx, info, s):
+    """Every servo's kp scaled by ``s`` (position actuator: gain kp, bias −kp·q)."""
+    import jax.numpy as jnp
+
+    s = jnp.asarray(s, mx.actuator_gainprm.dtype)
+    return mx.replace(
+        actuator_gainprm=mx.actuator_gainprm.at[:, 0].multiply(s),
+        actuator_biasprm=mx.actuator_biasprm.at[:, 1].multiply(s),
+    )
+
+
+def _set_servo_gain(m: mujoco.MjModel, s: float) -> None:
+    """``_apply_servo_gain`` on a C model, in place."""
+    m.actuator_gainprm[:, 0] *= s
+    m.actuator_biasprm[:, 1] *= s
+
+
+SERVO_GAIN = Parameter(
+    "servo_gain", "1", 1.0, _apply_servo_gain, check_positive("servo_gain"), _set_servo_gain
+)
+"""Example of a further parameter: a factor on every servo's stiffness kp (1 = nominal)."""
+
+
+def torso_mass(m: mujoco.MjModel) -> Parameter:
+    """Example of a further parameter: the mass [kg] of the pelvis body (torso, head
+    and arms; nominal from ``m``; its inertia tensor is kept)."""
+    body = m.body(PELVIS_BODY).id
+
+    def apply(mx, info, v):
+        import jax.numpy as jnp
+
+        return mx.replace(body_mass=mx.body_mass.at[body].set(jnp.asarray(v, mx.body_mass.dtype)))
+
+    def set_model(mc: mujoco.MjModel, v: float) -> None:
+        mc.body_mass[body] = v
+
+    nominal = float(m.body_mass[body])
+    return Parameter("torso_mass", "kg", nominal, apply, check_positive("torso mass"), set_model)
