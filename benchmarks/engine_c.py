@@ -147,7 +147,7 @@ def main(argv=None) -> None:
     t_ctrl = time.perf_counter() - t
     t = time.perf_counter()
     for f in floors:
-        ev._model_for(f)
+        ev.model_for(f)
     t_models = time.perf_counter() - t
     states = np.empty((per, nstep, state0.size))
     states[:] = state0

@@ -20,7 +20,8 @@ import numpy as np
 from mjx_gait import floor as floor_lib
 from mjx_gait._mjx import mjx
 from mjx_gait.data import default_xml_path
-from mjx_gait.model import floor_pairs
+from mjx_gait.model import FLOOR_GEOM, RobotInfo, floor_pairs
+from mjx_gait.params import FRICTION, RESTITUTION
 from mjx_gait.rollout import cast_floats, put_model
 
 DROP_DURATION_S = 0.35  #: long enough for the first rebound apex at e ≤ 0.8 from 50 mm
@@ -165,10 +166,16 @@ def slide_c(friction: float, push_ratio: float, restitution: float = 0.1, robot=
 
 
 def _mjx_box(restitution0: float, friction: float, height_m: float, dtype, robot):
+    """The drop-test box as (MjModel, MJX model, the ``RobotInfo`` that the floor
+    parameters' ``apply`` takes: the box's one floor pair and the floor geom)."""
     xml = drop_test_xml(restitution0, friction=friction, height_m=height_m, robot=robot)
     m = mujoco.MjModel.from_xml_string(xml)
     mx = put_model(m, dtype)
-    return m, mx
+    info = RobotInfo(
+        floor_pairs=floor_pairs(m), pelvis_body=-1, actuator_qposadr=np.zeros(0, int),
+        n_substeps=1, timestep_s=float(m.opt.timestep), floor_geom=m.geom(FLOOR_GEOM).id,
+    )  # fmt: skip
+    return m, mx, info
 
 
 def measure_restitution_mjx(
@@ -176,17 +183,17 @@ def measure_restitution_mjx(
 ) -> np.ndarray:
     """Restitution measured by the drop test in MJX, one drop per requested e (vmapped).
 
-    The floor's solref is set from each e through ``floor.solref`` on traced
-    values, as the evaluator does.
+    The floor's solref is set from each traced e by ``params.RESTITUTION.apply``, the
+    evaluator's own setter.
     """
     robot = _robot(robot)
-    m, mx = _mjx_box(0.5, 0.1, height_m, dtype, robot)
+    m, mx, info = _mjx_box(0.5, 0.1, height_m, dtype, robot)
     hz = floor_lib.DROP_BOX_HALF_M[2]
     n_drop = int(round(DROP_DURATION_S / m.opt.timestep))
     n_settle = int(round(SETTLE_DURATION_S / m.opt.timestep))
 
     def trace(e, z0, n):
-        mxe = mx.replace(pair_solref=mx.pair_solref.at[0].set(floor_lib.solref(e).astype(dtype)))
+        mxe = RESTITUTION.apply(mx, info, e)
         d = cast_floats(mjx.make_data(mxe, impl="jax"), dtype)
         d = d.replace(qpos=d.qpos.at[2].set(z0))
 
@@ -206,19 +213,20 @@ def measure_restitution_mjx(
 
 
 def slide_mjx(frictions, push_ratios, restitution: float = 0.1, dtype=jnp.float32, robot=None):
-    """MJX version of ``slide_c``, vmapped over (friction, push_ratio) pairs.
+    """MJX version of ``slide_c``, vmapped over (friction, push_ratio) pairs; the friction
+    set by ``params.FRICTION.apply``, the evaluator's own setter.
 
     Returns:
       (final speeds, accelerations, expected accelerations), arrays like the inputs.
     """
     robot = _robot(robot)
-    m, mx = _mjx_box(restitution, 0.1, 0.0, dtype, robot)
+    m, mx, info = _mjx_box(restitution, 0.1, 0.0, dtype, robot)
     n_settle = int(round(0.3 / m.opt.timestep))
     n_push = int(round(1.0 / m.opt.timestep))
     mass = floor_lib.DROP_BOX_MASS_KG
 
     def run(mu, ratio):
-        mxf = mx.replace(pair_friction=mx.pair_friction.at[0, :2].set(mu))
+        mxf = FRICTION.apply(mx, info, mu)
         d = cast_floats(mjx.make_data(mxf, impl="jax"), dtype)
 
         def step(d, _):

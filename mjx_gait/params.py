@@ -43,6 +43,10 @@ class Parameter(NamedTuple):
     own against each other.  Add your own by writing both and passing
     ``params=FLOOR + (mine,)`` to ``make_evaluator``; FOSM, finite differences and
     Monte Carlo work unchanged.
+
+    Further optional fields may be appended later (e.g. the length of a vector value, a
+    setter acting on the servo targets instead of the model); pass the fields after
+    ``check`` by keyword so that such additions keep your definitions valid.
     """
 
     name: str

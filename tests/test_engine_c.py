@@ -6,6 +6,7 @@ shape, the same error messages for bad input, and the refusal of Jacobian work.
 """
 
 import copy
+import math
 import subprocess
 import sys
 
@@ -355,7 +356,9 @@ GAIN_MASS_ENVS = [(0.85, 1.0), (1.15, 1.0), (1.0, 0.9), (1.0, 1.1)]  # (kp facto
 def test_servo_gain_and_torso_mass_agree_in_mjx_and_c(c_grid):
     """The non-floor parameters from their one definition: 3 designs x 4 (servo gain,
     torso mass) rows on the nominal floor give the same N_s in MJX and C and outputs
-    within this file's tolerances, while each row moves Y_d (C) by more than them."""
+    within this file's tolerances, while each row moves Y_d (C) by more than them.
+    Measured on 2026-12-17: max |Δ| 0.06 mm (Y_d), 0.09 mm (X_d), 0.08° (R_d); the rows
+    move Y_d by 4.2-16.9 mm."""
     m = mg.load_model()
     mass = torso_mass(m)
     params = FLOOR + (SERVO_GAIN, mass)
@@ -378,3 +381,33 @@ def test_servo_gain_and_torso_mass_agree_in_mjx_and_c(c_grid):
     moved = np.abs(c.y_d - nominal[:, None]).max(axis=0)
     print(f"max |Y_d - nominal| per (gain, mass) row [mm]: {np.round(moved, 2)}")
     assert np.all(moved > DY_TOL_MM)
+
+
+@pytest.mark.x64
+def test_fall_rules_and_heading_are_one_function_for_numpy_and_jax():
+    """``outcome.standing``, ``heading`` and ``heading_increment``: the rules every engine
+    calls give the same answers on numpy arrays, JAX arrays and under ``jax.jit``."""
+    from mjx_gait import outcome
+
+    m = mg.load_model()
+    tilt = [math.radians(outcome.FALL_TILT_DEG + dt) for dt in (-1.0, 1.0)]
+    qpos = np.tile(m.qpos0, (5, 1))
+    qpos[:, 2] = [0.2, outcome.FALL_HEIGHT_M - 1e-4, 0.2, 0.2, 0.2]
+    for row, a in zip((2, 3), tilt, strict=True):  # tilted about x by 49° and 51°
+        qpos[row, 3:7] = math.cos(a / 2), math.sin(a / 2), 0.0, 0.0
+    qvel = np.zeros((5, m.nv))
+    qvel[4, 7] = np.nan
+    want = [True, False, True, False, False]
+    np.testing.assert_array_equal(outcome.standing(qpos, qvel), want)
+    np.testing.assert_array_equal(outcome.standing(jnp.asarray(qpos), jnp.asarray(qvel)), want)
+    np.testing.assert_array_equal(jax.jit(outcome.standing)(qpos, qvel), want)
+    assert [bool(outcome.standing(q, v)) for q, v in zip(qpos, qvel, strict=True)] == want
+    rng = np.random.default_rng(3)
+    q = rng.normal(size=(50, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    libm = [outcome.heading(x, atan2=math.atan2) for x in q]
+    np.testing.assert_allclose(outcome.heading(q), libm, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(outcome.heading(jnp.asarray(q)), libm, rtol=0, atol=1e-15)
+    yaw = np.array([math.pi - 0.1, -math.pi + 0.1, 0.3])
+    np.testing.assert_allclose(outcome.heading_increment(yaw[[1, 0, 2]], yaw), [0.2, -0.2, 0.0],
+                               atol=1e-12)  # fmt: skip
