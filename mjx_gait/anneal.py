@@ -84,15 +84,29 @@ def _clean(value):
     return jnp.where(jnp.isnan(value), jnp.inf, value)
 
 
+class Bests(NamedTuple):
+    """The part of every kernel's state that the host loop reads: the run's bests."""
+
+    best_design: jax.Array  # (4, 5) lowest F seen [deg]
+    best_value: jax.Array  # ()
+    feasible_design: jax.Array  # (4, 5) lowest F among feasible designs seen
+    feasible_value: jax.Array  # () +inf until a feasible design appears
+
+
+def _with_bests(cls):
+    """``state.best_value`` etc. read ``state.bests`` (the fields of ``Bests``)."""
+    for name in Bests._fields:
+        setattr(cls, name, property(lambda self, n=name: getattr(self.bests, n)))
+    return cls
+
+
+@_with_bests
 class SAState(NamedTuple):
     """State of simulated annealing."""
 
     design: jax.Array  # (4, 5) current design [deg]
     value: jax.Array  # () objective F of the current design
-    best_design: jax.Array  # (4, 5) lowest F seen
-    best_value: jax.Array  # ()
-    feasible_design: jax.Array  # (4, 5) lowest F among feasible designs seen
-    feasible_value: jax.Array  # () +inf until a feasible design appears
+    bests: Bests  # the run's bests (common to every kernel)
     count: jax.Array  # () int32, iterations done
 
 
@@ -110,11 +124,23 @@ class SAInfo(NamedTuple):
 
 
 class Annealer(NamedTuple):
+    """A kernel.  Every kernel has the same shape: ``init(design(s), F, feasible)``;
+    ``ask(key, state)``; ``tell(key, state, proposals, F, feasible)`` (sa takes one
+    (4, 5) proposal or a batch of one); a ``bests`` field in its state (``Bests``);
+    ``current(state)`` -> (W, 4, 5) the designs it holds (sa: its design; chains, pt: the
+    K current designs; cmaes: the mean); ``rescore(state, values (W,), bests)`` -> the
+    state with those designs' F and the bests replaced (after the objective changed, e.g.
+    a floor renewal); ``diagnostics(state)`` -> dict of floats for a progress display
+    (``coldest_value``, ``swap_acceptance``; pt: ``ladder``)."""
+
     init: Callable
     ask: Callable
     tell: Callable
     tell_with_draws: Callable
     step: Callable
+    current: Callable
+    rescore: Callable
+    diagnostics: Callable
 
 
 def _chain(ask, tell):
@@ -165,10 +191,7 @@ def simulated_annealing(
         return SAState(
             design=design,
             value=value,
-            best_design=design,
-            best_value=value,
-            feasible_design=design,
-            feasible_value=jnp.where(feasible, value, jnp.inf),
+            bests=Bests(design, value, design, jnp.where(feasible, value, jnp.inf)),
             count=jnp.zeros((), jnp.int32),
         )
 
@@ -176,9 +199,13 @@ def simulated_annealing(
         return propose(key, state.design, step_fn(state.count), lower, upper, free, move_prob)
 
     def tell_with_draws(u, state: SAState, proposal, value, feasible):
-        """``tell`` with the uniform draw given (deterministic stand-in for tests)."""
-        f = _clean(jnp.asarray(value, state.value.dtype))
-        ok = jnp.asarray(feasible, bool) & jnp.isfinite(f)
+        """``tell`` with the uniform draw given (deterministic stand-in for tests);
+        ``proposal`` (4, 5) or a batch of one (1, 4, 5) with F and feasible of shape (1,)."""
+        proposal = jnp.asarray(proposal)
+        if proposal.ndim == 3:
+            proposal = proposal[0]
+        f = _clean(jnp.reshape(jnp.asarray(value, state.value.dtype), ()))
+        ok = jnp.reshape(jnp.asarray(feasible, bool), ()) & jnp.isfinite(f)
         t = temp_fn(state.count)
         accept = metropolis(u, f - state.value, t)
         design = jnp.where(accept, proposal, state.design)
@@ -187,7 +214,7 @@ def simulated_annealing(
             state.best_design, state.best_value, state.feasible_design, state.feasible_value,
             proposal, f, ok,
         )  # fmt: skip
-        new = SAState(design, cur, best_d, best_v, feas_d, feas_v, state.count + 1)
+        new = SAState(design, cur, Bests(best_d, best_v, feas_d, feas_v), state.count + 1)
         info = SAInfo(
             proposal, f, ok, accept, new_feas, t, step_fn(state.count), jnp.zeros((), jnp.int32)
         )
@@ -196,7 +223,12 @@ def simulated_annealing(
     def tell(key, state, proposal, value, feasible):
         return tell_with_draws(jax.random.uniform(key), state, proposal, value, feasible)
 
-    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell))
+    def rescore(state: SAState, values, bests: Bests) -> SAState:
+        v = _clean(jnp.reshape(jnp.asarray(values, state.value.dtype), ()))
+        return state._replace(value=v, bests=_as_bests(bests))
+
+    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell),
+                    lambda state: state.design[None], rescore, lambda state: {})  # fmt: skip
 
 
 # ------------------------------------------------------------ batch kernels: shared parts
@@ -212,24 +244,29 @@ def _broadcast_start(k, designs, values, feasible):
     return designs, values, feasible
 
 
-def _start_bests(designs, values, feasible):
-    """(best_design, best_value, feasible_design, feasible_value) of K starts."""
+def _start_bests(designs, values, feasible) -> Bests:
+    """The ``Bests`` of K starts."""
     i = jnp.argmin(values)
     fv = jnp.where(feasible, values, jnp.inf)
     j = jnp.argmin(fv)
-    return designs[i], values[i], designs[j], fv[j]
+    return Bests(designs[i], values[i], designs[j], fv[j])
+
+
+def _as_bests(b) -> Bests:
+    """``Bests`` of float32 JAX arrays (what ``rescore`` is given, e.g. numpy)."""
+    return Bests(*(jnp.asarray(v, jnp.float32) for v in b))
 
 
 def _batch_bests(state, proposals, f, ok):
     """The run's bests after a batch of K proposals with values ``f`` (NaN already +inf)
-    and feasibility ``ok``: a dict of the four best fields, whether a proposal is the new
-    best feasible design, and which one (its index; meaningful when it is)."""
+    and feasibility ``ok``: the new ``Bests``, whether a proposal is the new best feasible
+    design, and which one (its index; meaningful when it is)."""
     i = jnp.argmin(f)
     fv = jnp.where(ok, f, jnp.inf)
     j = jnp.argmin(fv)
     better = f[i] < state.best_value
     new_feas = fv[j] < state.feasible_value
-    bests = dict(
+    bests = Bests(
         best_design=jnp.where(better, proposals[i], state.best_design),
         best_value=jnp.where(better, f[i], state.best_value),
         feasible_design=jnp.where(new_feas, proposals[j], state.feasible_design),
@@ -266,6 +303,7 @@ def _fresh(u, design, lower, upper, free):
 # ------------------------------------------------------------ K independent chains
 
 
+@_with_bests
 class ChainsState(NamedTuple):
     """State of K independent SA chains (``annealing_chains``)."""
 
@@ -275,10 +313,7 @@ class ChainsState(NamedTuple):
     stale: jax.Array  # (K,) int32: iterations since chain_best last improved (or the restart)
     clock: jax.Array  # (K,) int32: each chain's position on the T / step schedules
     restarts: jax.Array  # (K,) int32: restarts of each chain so far
-    best_design: jax.Array  # (4, 5) over all chains and iterations
-    best_value: jax.Array  # ()
-    feasible_design: jax.Array  # (4, 5)
-    feasible_value: jax.Array  # ()
+    bests: Bests  # over all chains and iterations
     count: jax.Array  # () int32, iterations done
 
 
@@ -350,7 +385,7 @@ def annealing_chains(
         zeros = jnp.zeros((k,), jnp.int32)
         return ChainsState(
             designs, values, values, zeros, zeros, zeros,
-            *_start_bests(designs, values, feasible), jnp.zeros((), jnp.int32),
+            _start_bests(designs, values, feasible), jnp.zeros((), jnp.int32),
         )  # fmt: skip
 
     def ask(key, state: ChainsState):
@@ -380,8 +415,8 @@ def annealing_chains(
                 new_d = _fresh(u_fresh, designs, lo, hi, free)
                 new_v = jnp.full((k,), jnp.inf, cur.dtype)
             elif k == 1:
-                new_d = bests["best_design"][None]
-                new_v = bests["best_value"][None]
+                new_d = bests.best_design[None]
+                new_v = bests.best_value[None]
             else:
                 others = jnp.where(jnp.eye(k, dtype=bool), jnp.inf, cur[None, :])
                 src = jnp.argmin(others, axis=1)  # (K,) the best other chain of each
@@ -397,7 +432,7 @@ def annealing_chains(
             restart = jnp.zeros((k,), bool)
             restarts = state.restarts
         new = ChainsState(
-            designs, cur, chain_best, stale, clock, restarts, **bests, count=state.count + 1
+            designs, cur, chain_best, stale, clock, restarts, bests, count=state.count + 1
         )
         info = ChainsInfo(proposals, f, ok, accept, restart, new_feas, j, t, steps)
         return new, info
@@ -409,21 +444,29 @@ def annealing_chains(
             proposals, values, feasible,
         )  # fmt: skip
 
-    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell))
+    def rescore(state: ChainsState, values, bests: Bests) -> ChainsState:
+        """Each chain's current F, and its own best with it (so a chain's stagnation is
+        judged on the new objective)."""
+        v = _clean(jnp.asarray(values, state.values.dtype))
+        return state._replace(values=v, chain_best=v, bests=_as_bests(bests))
+
+    def diagnostics(state: ChainsState) -> dict:
+        return {"coldest_value": float(np.min(np.asarray(state.values)))}
+
+    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell),
+                    lambda state: state.designs, rescore, diagnostics)  # fmt: skip
 
 
 # ------------------------------------------------------------ parallel tempering
 
 
+@_with_bests
 class PTState(NamedTuple):
     """State of parallel tempering: K replicas on an (adapted) temperature ladder."""
 
     designs: jax.Array  # (K, 4, 5) current design of each replica (0: the coldest)
     values: jax.Array  # (K,)
-    best_design: jax.Array  # (4, 5) over all replicas and iterations
-    best_value: jax.Array  # ()
-    feasible_design: jax.Array  # (4, 5)
-    feasible_value: jax.Array  # ()
+    bests: Bests  # over all replicas and iterations
     count: jax.Array  # () int32
     log_spacing: jax.Array  # (K − 1,) ln(T_{k+1} / T_k): the ladder for the next iteration
     swap_rate: jax.Array  # () running mean of the swap acceptance probability
@@ -538,7 +581,7 @@ def parallel_tempering(
         order = jnp.argsort(ev, stable=True)
         zero = jnp.zeros((), jnp.int32)
         return PTState(
-            designs, values, *_start_bests(designs, values, feasible), zero, spacing,
+            designs, values, _start_bests(designs, values, feasible), zero, spacing,
             jnp.zeros((), jnp.float32), zero, designs[order], ev[order],
             temp_fn(zero) * ladder(spacing), zero,
         )  # fmt: skip
@@ -583,7 +626,7 @@ def parallel_tempering(
             gain = adapt_rate * (1.0 + state.count.astype(jnp.float32)) ** -adapt_decay
             spacing = jnp.where(pair, spacing + gain * (p - target_swap), spacing)
             spacing = jnp.clip(spacing, MIN_LOG_SPACING, s_max)
-        improved = bests["best_value"] < state.best_value
+        improved = bests.best_value < state.best_value
         stale = jnp.where(improved, 0, state.stale + 1)
         if r > 0:
             reseed = stale >= r
@@ -593,7 +636,7 @@ def parallel_tempering(
         else:
             reseed = jnp.zeros((), bool)
         new = PTState(
-            designs, cur, **bests, count=state.count + 1, log_spacing=spacing,
+            designs, cur, bests, count=state.count + 1, log_spacing=spacing,
             swap_rate=rate, stale=stale, elite_designs=elite_d, elite_values=elite_v,
             temperatures=t, restarts=state.restarts + reseed.astype(jnp.int32),
         )  # fmt: skip
@@ -607,12 +650,27 @@ def parallel_tempering(
             values, feasible,
         )  # fmt: skip
 
-    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell))
+    def rescore(state: PTState, values, bests: Bests) -> PTState:
+        """The replicas' current F (the elite keeps its F from the objective it was
+        seen on: a re-seed is a starting point, and the replicas' F is re-evaluated)."""
+        v = _clean(jnp.asarray(values, state.values.dtype))
+        return state._replace(values=v, bests=_as_bests(bests))
+
+    def diagnostics(state: PTState) -> dict:
+        return {
+            "coldest_value": float(state.values[0]),
+            "swap_acceptance": float(state.swap_rate),
+            "ladder": [float(t) for t in np.asarray(state.temperatures).tolist()],
+        }
+
+    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell),
+                    lambda state: state.designs, rescore, diagnostics)  # fmt: skip
 
 
 # ------------------------------------------------------------ CMA-ES
 
 
+@_with_bests
 class CMAState(NamedTuple):
     """State of CMA-ES in the normalised coordinates u = (x − lower)/(upper − lower)
     of the n free entries (u in [0, 1]^n)."""
@@ -629,10 +687,7 @@ class CMAState(NamedTuple):
     run_best: jax.Array  # () lowest F of this run's candidates (+inf before its first)
     stale: jax.Array  # () int32: generations since run_best last decreased (or the restart)
     restarts: jax.Array  # () int32
-    best_design: jax.Array  # (4, 5)
-    best_value: jax.Array  # ()
-    feasible_design: jax.Array  # (4, 5)
-    feasible_value: jax.Array  # ()
+    bests: Bests
     count: jax.Array  # () int32, generations done
 
 
@@ -730,8 +785,8 @@ def cma_es(
         return CMAState(
             **fresh_run(mean), base=design, run_best=jnp.asarray(jnp.inf, jnp.float32),
             stale=jnp.zeros((), jnp.int32),
-            restarts=jnp.zeros((), jnp.int32), best_design=design, best_value=value,
-            feasible_design=design, feasible_value=jnp.where(feasible, value, jnp.inf),
+            restarts=jnp.zeros((), jnp.int32),
+            bests=Bests(design, value, design, jnp.where(feasible, value, jnp.inf)),
             count=jnp.zeros((), jnp.int32),
         )  # fmt: skip
 
@@ -791,7 +846,7 @@ def cma_es(
             if restart_to == "fresh":
                 start = u_fresh
             else:
-                start = jnp.clip(to_unit(bests["best_design"]), 0.0, 1.0)
+                start = jnp.clip(to_unit(bests.best_design), 0.0, 1.0)
             again = fresh_run(start.astype(jnp.float32))
             run = {name: jnp.where(restart, again[name], run[name]) for name in run}
             run_best = jnp.where(restart, jnp.inf, run_best)
@@ -801,11 +856,114 @@ def cma_es(
             restart = jnp.zeros((), bool)
         new = CMAState(
             **run, base=state.base, run_best=run_best, stale=stale, restarts=restarts,
-            **bests, count=state.count + 1,
+            bests=bests, count=state.count + 1,
         )  # fmt: skip
         return new, CMAInfo(proposals, f, ok, new_feas, j, state.sigma, restart)
 
     def tell(key, state, proposals, values, feasible):
         return tell_with_draws(jax.random.uniform(key, (n,)), state, proposals, values, feasible)
 
-    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell))
+    def current(state: CMAState):
+        return to_design(state.mean, state.base)[None]
+
+    def rescore(state: CMAState, values, bests: Bests) -> CMAState:
+        """The run's lowest F becomes the mean's F on the new objective (so stagnation is
+        judged on it); the distribution (mean, sigma, C, paths) is kept."""
+        v = _clean(jnp.reshape(jnp.asarray(values, jnp.float32), ()))
+        return state._replace(run_best=v, bests=_as_bests(bests))
+
+    return Annealer(init, ask, tell, tell_with_draws, _chain(ask, tell), current, rescore,
+                    lambda state: {})  # fmt: skip
+
+
+# ------------------------------------------------------------ kernels from settings, compiled once
+
+#: the methods ``make_annealer`` builds (``search.METHODS``, JAX-free, is the same tuple)
+METHODS = ("sa", "pt", "chains", "restarts", "cmaes")
+#: the fraction of the run after which ``restart_after=None`` restarts (restarts, pt, cmaes)
+RESTART_FRACTION = 0.25
+
+
+def restart_after(method: str, iterations: int, cfg: dict) -> int:
+    """Iterations without a new best after which ``method`` restarts (0: never):
+    ``cfg["restart_after"]``, or when that is None the method's default (chains and
+    sa: never; restarts, pt, cmaes: ``RESTART_FRACTION`` of the run, at least 1)."""
+    r = cfg.get("restart_after")
+    if r is None:
+        if method in ("sa", "chains"):
+            return 0
+        return max(1, int(round(RESTART_FRACTION * iterations)))
+    if isinstance(r, bool) or int(r) != r or r < 0:
+        raise ValueError(f"restart_after must be a whole number >= 0 or None, got {r!r}")
+    return int(r)
+
+
+def make_annealer(method: str, iterations: int, cfg: dict) -> Annealer:
+    """The kernel of ``method`` with the settings of ``cfg`` (``search.DEFAULTS``'s
+    keys, ``KERNEL_KEYS``): T and the step are held for ``explore_fraction`` of the run,
+    then decay exponentially to their end values at the last iteration (sa, pt, chains,
+    restarts); ``replicas`` is K, the proposals per iteration, of every method but sa."""
+    import optax
+
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r} ({', '.join(METHODS)})")
+    hold = int(round(cfg["explore_fraction"] * iterations))
+
+    def expo(a, b):
+        decay = optax.exponential_decay(a, max(iterations - hold, 1), b / a)
+        return optax.join_schedules([optax.constant_schedule(a), decay], [hold])
+
+    temp = expo(cfg["t_start"], cfg["t_end"])
+    step = expo(cfg["step_start"], cfg["step_end"])
+    restart = restart_after(method, iterations, cfg)
+    if method == "sa":
+        return simulated_annealing(temp, step, move_prob=cfg["move_prob"])
+    if method == "pt":
+        return parallel_tempering(
+            cfg["replicas"], temp, step, cfg["ladder_ratio"], move_prob=cfg["move_prob"],
+            adapt_ladder=bool(cfg["adapt_ladder"]), target_swap=cfg["target_swap"],
+            restart_after=restart,
+        )  # fmt: skip
+    if method in ("chains", "restarts"):
+        return annealing_chains(
+            cfg["replicas"], temp, step, restart_after=restart, restart_to=cfg["restart_to"],
+            restart_clock=hold if cfg["restart_reset_clock"] else None,
+            move_prob=cfg["move_prob"],
+        )  # fmt: skip
+    return cma_es(
+        cfg["replicas"], sigma=cfg["cmaes_sigma"], restart_after=restart,
+        restart_to=cfg["restart_to"],
+    )  # fmt: skip
+
+
+#: the config entries ``make_annealer`` reads: runs that agree on them (and on the
+#: method and the iteration count) share one kernel and its compiled ask / tell
+KERNEL_KEYS = ("replicas", "t_start", "t_end", "step_start", "step_end", "explore_fraction",
+               "move_prob", "ladder_ratio", "restart_after", "restart_to",
+               "restart_reset_clock", "adapt_ladder", "target_swap", "cmaes_sigma")  # fmt: skip
+
+
+def compiled(method: str, iterations: int, cfg: dict):
+    """(kernel, jitted ask, jitted tell) of ``make_annealer(method, iterations, cfg)``,
+    reused by later runs with the same settings (seeds of a study, a resume in the same
+    process, the rounds of ``search.run_until_feasible``): the same programs, compiled once."""
+    try:
+        key = (method, int(iterations)) + tuple(
+            (k, type(cfg.get(k)).__name__, cfg.get(k)) for k in KERNEL_KEYS
+        )
+        hash(key)
+    except TypeError:  # an unhashable setting: build it afresh
+        return _build(method, iterations, cfg)
+    if key not in _KERNELS:
+        if len(_KERNELS) >= 32:
+            _KERNELS.pop(next(iter(_KERNELS)))
+        _KERNELS[key] = _build(method, iterations, cfg)
+    return _KERNELS[key]
+
+
+_KERNELS: dict = {}
+
+
+def _build(method, iterations, cfg):
+    kernel = make_annealer(method, iterations, cfg)
+    return kernel, jax.jit(kernel.ask), jax.jit(kernel.tell)

@@ -18,7 +18,10 @@ import numpy as np
 from mjx_gait.results import write_atomic
 
 FILENAME = "checkpoint.npz"
-FORMAT = 1  #: checkpoint layout version
+#: checkpoint layout version.  2: every kernel state has a ``bests`` part (arrays
+#: ``state.bests.best_value`` ...), a snapshot may carry ``extension`` (the rounds of
+#: ``search.run_until_feasible``) and a history may hold event rows
+FORMAT = 2
 
 
 def save(path: str, meta: dict, arrays: dict) -> None:
@@ -57,3 +60,60 @@ def config_differences(saved: dict, now: dict, ignore=("resume",)) -> list[str]:
 
 def _norm(v):
     return json.loads(json.dumps(v))  # tuples vs lists, numpy scalars vs floats
+
+
+# ------------------------------------------------------------ run snapshots (search.run)
+
+
+def state_arrays(state, prefix: str = "") -> dict:
+    """A kernel state (a NamedTuple, possibly nested) as ``{dotted name: numpy array}``."""
+    out = {}
+    for f in state._fields:
+        v = getattr(state, f)
+        if hasattr(v, "_fields"):
+            out.update(state_arrays(v, f"{prefix}{f}."))
+        else:
+            out[prefix + f] = np.asarray(v)
+    return out
+
+
+def state_from(template, arrays: dict, prefix: str = "", what: str = "kernel"):
+    """``template`` (a kernel state) with every array taken from ``arrays``
+    (``state_arrays``' names), in the template's dtypes; ``ValueError`` (one line)
+    naming the missing ones."""
+    import jax.numpy as jnp
+
+    missing = [n for n in state_arrays(template) if n not in arrays]
+    if missing:
+        raise ValueError(
+            f"the checkpoint has no {', '.join(missing)} in its {what} state "
+            "(written by another mjx_gait): it cannot be resumed by this one"
+        )
+
+    def build(t, pre):
+        fields = {}
+        for f in t._fields:
+            v = getattr(t, f)
+            if hasattr(v, "_fields"):
+                fields[f] = build(v, f"{pre}{f}.")
+            else:
+                fields[f] = jnp.asarray(arrays[pre + f], v.dtype)
+        return t._replace(**fields)
+
+    return build(template, prefix)
+
+
+def save_snapshot(path: str, snap: dict, meta: dict) -> None:
+    """Write a ``search.run`` snapshot plus ``meta`` (config, stage, ...) as a checkpoint."""
+    arrays = {f"state.{f}": v for f, v in snap["state"].items()}
+    arrays["key"] = snap["key"]
+    rest = {k: v for k, v in snap.items() if k not in ("state", "key")}
+    save(path, dict(meta, snapshot=rest), arrays)
+
+
+def snapshot_from(meta: dict, arrays: dict) -> dict:
+    """The ``search.run(resume=...)`` snapshot of a loaded checkpoint."""
+    snap = dict(meta["snapshot"])
+    snap["state"] = {k[6:]: v for k, v in arrays.items() if k.startswith("state.")}
+    snap["key"] = arrays["key"]
+    return snap

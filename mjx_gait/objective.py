@@ -3,15 +3,19 @@
 Pure functions of an ``Outcome`` (any batch shape).  A NaN anywhere in an
 outcome, or a failed rollout, can never look good: the objective is +inf for
 non-finite outcomes and the penalty h_1 = 240 − N_s grows with the fall.
+
+JAX-free at import: the functions compute with numpy on numpy outcomes (the C engine)
+and with ``jax.numpy`` on JAX arrays or tracers (the MJX evaluator, inside ``jax.jit``).
+``Evaluation`` is what every objective of ``search.run`` returns.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax.numpy as jnp
+import numpy as np
 
-from mjx_gait.rollout import N_OUTPUT_STEPS
+from mjx_gait.outcome import N_OUTPUT_STEPS
 
 X_LIMIT_MM = 30.0  #: |X_d| ≤ 30 mm (g_1)
 R_LIMIT_DEG = 5.0  #: |R_d| ≤ 5° (g_2)
@@ -19,32 +23,53 @@ Z_MIN_MM = 200.0  #: Z_h ≥ 200 mm (g_3)
 GAMMA = 1.0  #: penalty coefficient γ (Eq. 16)
 
 
+class Evaluation(NamedTuple):
+    """What an objective returns for a batch of N designs (``search.run``'s input)."""
+
+    value: np.ndarray  # (N,) objective F (inf for NaN)
+    feasible: np.ndarray  # (N,) bool
+    outcome: dict  # name -> (N,) arrays: the outputs to record in the history
+
+
+def _xp(*values):
+    """``jax.numpy`` if any value is a JAX array or tracer, else numpy."""
+    for v in values:
+        if type(v).__module__.startswith(("jax", "jaxlib")):
+            import jax.numpy as jnp
+
+            return jnp
+    return np
+
+
 class Constraints(NamedTuple):
     """g_j ≤ 0 and h_1 = 0 mean satisfied (docs/annealing.md)."""
 
-    g1: jnp.ndarray  # |X_d| − 30 [mm]
-    g2: jnp.ndarray  # |R_d| − 5 [deg]
-    g3: jnp.ndarray  # 200 − Z_h [mm]
-    h1: jnp.ndarray  # 240 − N_s [steps]
+    g1: np.ndarray  # |X_d| − 30 [mm]
+    g2: np.ndarray  # |R_d| − 5 [deg]
+    g3: np.ndarray  # 200 − Z_h [mm]
+    h1: np.ndarray  # 240 − N_s [steps]
 
 
 def constraints(out, n_steps: int = N_OUTPUT_STEPS) -> Constraints:
     """Eqs. 18–21, Eqs. 18–19 the right way round (docs/deviations.md, item 1)."""
+    jnp = _xp(out.y_d, out.x_d, out.r_d, out.z_h, out.n_s)
     return Constraints(
         g1=jnp.abs(out.x_d) - X_LIMIT_MM,
         g2=jnp.abs(out.r_d) - R_LIMIT_DEG,
         g3=Z_MIN_MM - out.z_h,
-        h1=(n_steps - out.n_s).astype(jnp.result_type(out.y_d)),
+        h1=jnp.asarray(n_steps - out.n_s).astype(jnp.result_type(out.y_d)),
     )
 
 
 def penalty(out, n_steps: int = N_OUTPUT_STEPS):
     """P = Σ_j max(g_j, 0) + h_1 (Eq. 17)."""
     c = constraints(out, n_steps)
+    jnp = _xp(*c)
     return jnp.maximum(c.g1, 0) + jnp.maximum(c.g2, 0) + jnp.maximum(c.g3, 0) + c.h1
 
 
 def _finite(out):
+    jnp = _xp(out.y_d, out.x_d, out.r_d, out.z_h)
     ok = jnp.isfinite(out.y_d) & jnp.isfinite(out.x_d)
     return ok & jnp.isfinite(out.r_d) & jnp.isfinite(out.z_h)
 
@@ -52,6 +77,7 @@ def _finite(out):
 def objective(out, gamma: float = GAMMA, n_steps: int = N_OUTPUT_STEPS):
     """F = −Y_d + γ P (Eq. 16), to be minimised; +inf for a non-finite outcome."""
     f = -out.y_d + gamma * penalty(out, n_steps)
+    jnp = _xp(f)
     return jnp.where(_finite(out) & jnp.isfinite(f), f, jnp.inf)
 
 
@@ -95,6 +121,7 @@ def robust_constraints(mean, std, n_s, n_steps: int = N_OUTPUT_STEPS, k: float =
     """docs/robust.md, with margins on the conservative side (docs/deviations.md, items 2 and 4):
     g_1 = |μ_Xd| + kσ_Xd − 30, g_2 = |μ_Rd| + kσ_Rd − 5, g_3 = 200 − (μ_Zh − kσ_Zh),
     h_1 = 240 − N_s at the nominal floor.  ``mean``/``std`` have fields x_d, r_d, z_h."""
+    jnp = _xp(mean.y_d, mean.x_d, mean.r_d, mean.z_h, std.x_d, std.r_d, std.z_h, n_s)
     return Constraints(
         g1=jnp.abs(mean.x_d) + k * std.x_d - X_LIMIT_MM,
         g2=jnp.abs(mean.r_d) + k * std.r_d - R_LIMIT_DEG,
@@ -115,6 +142,7 @@ def robust_objective(
     """F = −f + γ P with the 3σ constraints; +inf if anything is non-finite (a
     design that falls at the nominal floor has σ = inf, so F = inf)."""
     c = robust_constraints(mean, std, n_s, n_steps, w.k_sigma)
+    jnp = _xp(*c, std.y_d)
     p = jnp.maximum(c.g1, 0) + jnp.maximum(c.g2, 0) + jnp.maximum(c.g3, 0) + c.h1
     f = -robust_f(mean.y_d, std.y_d, w) + gamma * p
     ok = _finite(mean) & _finite(std) & jnp.isfinite(f)
@@ -133,13 +161,10 @@ def deterministic_objective(evaluate, env=(0.1, 0.1), gamma: float = GAMMA):
     F = −Y_d + γP (Eq. 16) of designs (N, 4, 5) on one floor ``env`` (friction,
     restitution), through the batched evaluator ``evaluate``.
 
-    Returns ``f(designs) -> search.Evaluation`` recording Y_d, X_d, Z_h [mm],
+    Returns ``f(designs) -> Evaluation`` recording Y_d, X_d, Z_h [mm],
     R_d [deg] and N_s of every design.
     """
     import jax
-    import numpy as np
-
-    from mjx_gait.search import Evaluation
 
     n = evaluate.n_output_steps
 

@@ -9,31 +9,38 @@ and prints nothing (a progress bar only when ``progress=True``)::
     out = search.run(f, mg.PRESETS["paper-initial"], iterations=500, seed=0)
     out["history"], out["best"]                                  # Tab. 3, the optimum
 
-``objective(designs (N, 4, 5)) -> Evaluation``; the kernels are those of
-``mjx_gait.anneal`` (``make_annealer`` builds them from a config).  The
-commands ``python -m mjx_gait.sa`` and ``.robust`` (``mjx_gait.cli``) drive it.
+``objective(designs (N, 4, 5)) -> objective.Evaluation``; the kernels, and the kernel of
+a method from its settings (``make_annealer``, compiled once), are those of
+``mjx_gait.anneal``.  ``run_until_feasible`` goes on with further rounds when a run ends
+without a feasible design.  The commands ``python -m mjx_gait.sa`` and ``.robust``
+(``mjx_gait.cli``) drive it.
+
+Elsewhere, and re-exported here: ``Evaluation`` (``objective``), ``Progress``
+(``progress``), ``format_history`` / ``format_design`` (``tables``), ``save_snapshot`` /
+``snapshot_from`` (``checkpoint``); ``make_annealer``, ``restart_after``, ``KERNEL_KEYS``,
+``RESTART_FRACTION`` (``anneal``, loaded on first use: it imports JAX).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import NamedTuple
 
 import numpy as np
 
 from mjx_gait import results as res
+from mjx_gait.checkpoint import save_snapshot, snapshot_from  # noqa: F401 (re-exported)
+from mjx_gait.objective import Evaluation
+from mjx_gait.progress import Progress
+from mjx_gait.progress import callback as _progress_callback
+from mjx_gait.settings import RUN_DEFAULTS
+from mjx_gait.tables import format_design, format_history  # noqa: F401 (re-exported)
 
-DEFAULTS = {
+#: the search algorithm's settings (the command settings are ``settings.RUN_DEFAULTS``)
+ALGORITHM_DEFAULTS = {
     "iterations": None,  # None: default_iterations(method): 500 for sa, BATCH_ITERATIONS else
     "seed": 0,
     "method": "restarts",  # the commands' default (benchmarks/search.py; docs/annealing.md)
     "replicas": 16,  # K, proposals per iteration of the batch methods
-    "start": "paper-initial",
-    "friction": 0.1,
-    "restitution": 0.1,
-    "gamma": 1.0,  # penalty coefficient γ of Eq. 16
-    "xml": None,  # robot MJCF (None: the bundled one)
-    "engine": "jax",  # the commands' evaluator: "jax" (MJX) or "c" (C MuJoCo, values only)
     # annealing schedules (exponential in the iteration count), chosen on this model
     # (docs/annealing.md): start almost uniform over the box, end local
     "t_start": 50.0,  # temperature at the first iteration [objective units: mm]
@@ -56,13 +63,34 @@ DEFAULTS = {
     "adapt_ladder": True,  # PT: adapt the ladder's log spacings to the target swap rate
     "target_swap": 0.3,  # PT: swap acceptance the ladder adapts to (in (0, 1); 0.2-0.4)
     "cmaes_sigma": 0.3,  # CMA-ES: initial step size sigma0, fraction of each entry's width
+    # run_until_feasible (docs/annealing.md "When a run finds no walker"): further rounds
+    # of the same method and iteration count when a run ends with no feasible design
+    "extra_rounds": 2,  # at most this many further rounds (0: none)
+    "extra_start": "start",  # each round starts from: "start" (the run's start design, a
+    # new seed) or "fresh" (a uniform draw over the bounds, fixed entries kept)
 }
-METHODS = ("sa", "pt", "chains", "restarts", "cmaes")
+#: ALGORITHM_DEFAULTS and the command settings together (what ``robust.config`` merges
+#: today; a merge of ``ALGORITHM_DEFAULTS`` and ``settings.RUN_DEFAULTS`` is the same)
+DEFAULTS = {**ALGORITHM_DEFAULTS, **RUN_DEFAULTS}
+METHODS = ("sa", "pt", "chains", "restarts", "cmaes")  #: the same as ``anneal.METHODS``
+EXTRA_STARTS = ("start", "fresh")
 #: iterations of a batch method by default: at K = 16 the same MJX wall time as the paper's
 #: 500 single-proposal SA iterations on the 2-core CPU (500 x t(1) / t(16) = 500 x 0.525 s /
 #: 2.538 s, measured by benchmarks/search.py; docs/annealing.md)
 BATCH_ITERATIONS = 103
 SA_ITERATIONS = 500  #: the paper's (section 4.1)
+#: numpy SeedSequence entropy of the extra rounds' seeds and fresh starts
+EXTENSION_STREAM = 16003
+
+_FROM_ANNEAL = ("make_annealer", "restart_after", "KERNEL_KEYS", "RESTART_FRACTION")
+
+
+def __getattr__(name):  # the kernel factory and its settings live in anneal (JAX)
+    if name in _FROM_ANNEAL:
+        from mjx_gait import anneal
+
+        return getattr(anneal, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def default_iterations(method: str) -> int:
@@ -76,85 +104,6 @@ def resolve_iterations(cfg: dict) -> dict:
     if cfg.get("iterations") is None:
         cfg = dict(cfg, iterations=default_iterations(cfg["method"]))
     return cfg
-
-
-#: the fraction of the run after which ``restart_after=None`` restarts (restarts, pt, cmaes)
-RESTART_FRACTION = 0.25
-
-
-class Evaluation(NamedTuple):
-    """What an objective returns for a batch of N designs."""
-
-    value: np.ndarray  # (N,) objective F (inf for NaN)
-    feasible: np.ndarray  # (N,) bool
-    outcome: dict  # name -> (N,) arrays: the outputs to record in the history
-
-
-class Progress(NamedTuple):
-    """What the ``progress`` callback of ``run`` receives after each iteration."""
-
-    iteration: int  # 1-based
-    iterations: int  # of the whole run
-    best_value: float  # lowest F so far
-    n_feasible: int  # rows in the history (new best feasible designs)
-    best_y_d: float | None  # Y_d [mm] of the best feasible design, None before one
-    swap_acceptance: float | None = None  # pt: running mean of the swap acceptance
-    coldest_value: float | None = None  # F of the coldest replica's current design (pt),
-    # of the best current chain (chains, restarts); None for sa and cmaes
-
-
-def make_annealer(method: str, iterations: int, cfg: dict):
-    """The ``anneal`` kernel of ``method`` with the settings of ``cfg`` (see DEFAULTS):
-    T and the step are held for ``explore_fraction`` of the run, then decay
-    exponentially to their end values at the last iteration (sa, pt, chains,
-    restarts); ``replicas`` is K, the proposals per iteration, of every method but sa."""
-    import optax
-
-    from mjx_gait import anneal
-
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r} ({', '.join(METHODS)})")
-    hold = int(round(cfg["explore_fraction"] * iterations))
-
-    def expo(a, b):
-        decay = optax.exponential_decay(a, max(iterations - hold, 1), b / a)
-        return optax.join_schedules([optax.constant_schedule(a), decay], [hold])
-
-    temp = expo(cfg["t_start"], cfg["t_end"])
-    step = expo(cfg["step_start"], cfg["step_end"])
-    restart = restart_after(method, iterations, cfg)
-    if method == "sa":
-        return anneal.simulated_annealing(temp, step, move_prob=cfg["move_prob"])
-    if method == "pt":
-        return anneal.parallel_tempering(
-            cfg["replicas"], temp, step, cfg["ladder_ratio"], move_prob=cfg["move_prob"],
-            adapt_ladder=bool(cfg["adapt_ladder"]), target_swap=cfg["target_swap"],
-            restart_after=restart,
-        )  # fmt: skip
-    if method in ("chains", "restarts"):
-        return anneal.annealing_chains(
-            cfg["replicas"], temp, step, restart_after=restart, restart_to=cfg["restart_to"],
-            restart_clock=hold if cfg["restart_reset_clock"] else None,
-            move_prob=cfg["move_prob"],
-        )  # fmt: skip
-    return anneal.cma_es(
-        cfg["replicas"], sigma=cfg["cmaes_sigma"], restart_after=restart,
-        restart_to=cfg["restart_to"],
-    )  # fmt: skip
-
-
-def restart_after(method: str, iterations: int, cfg: dict) -> int:
-    """Iterations without a new best after which ``method`` restarts (0: never):
-    ``cfg["restart_after"]``, or when that is None the method's default (chains and
-    sa: never; restarts, pt, cmaes: ``RESTART_FRACTION`` of the run, at least 1)."""
-    r = cfg.get("restart_after")
-    if r is None:
-        if method in ("sa", "chains"):
-            return 0
-        return max(1, int(round(RESTART_FRACTION * iterations)))
-    if isinstance(r, bool) or int(r) != r or r < 0:
-        raise ValueError(f"restart_after must be a whole number >= 0 or None, got {r!r}")
-    return int(r)
 
 
 def run(
@@ -174,12 +123,19 @@ def run(
     """Anneal from ``start`` (4, 5) [deg] for ``iterations``; returns the history and bests.
 
     The history lists every iteration (1-based; 0 = the start) at which a new
-    best feasible design appeared (the paper's "Run" column, Tab. 3).
+    best feasible design appeared (the paper's "Run" column, Tab. 3), and, for an
+    objective with a floor schedule, an event row (``"event"``, the iteration, the
+    dropped design's outputs and F on the new floors) where a floor renewal dropped the
+    best feasible design because it is not feasible on the new set.
 
     Args:
       objective: ``objective(designs (N, 4, 5)) -> Evaluation``; N = 1 for SA,
         K = ``config["replicas"]`` for the batch methods (pt, chains, restarts, cmaes).
-      method, iterations, seed, config: the kernel (``make_annealer``) and its
+        An objective with ``stage_of(it)`` and ``renew(stage)`` (robust's
+        ``SampledObjective``) has its floor set renewed when the stage changes; the
+        kernel's current designs and its bests are then re-scored on the new set
+        (``_Loop.rescore``), for every method.
+      method, iterations, seed, config: the kernel (``anneal.make_annealer``) and its
         schedules; ``config`` entries override ``DEFAULTS`` (whose ``replicas`` is K
         of the batch methods).  ``method`` defaults to the paper's ``"sa"`` here (the
         commands default to ``DEFAULTS["method"]``); ``iterations=None``:
@@ -187,8 +143,8 @@ def run(
       progress: a callable receiving a ``Progress`` after every iteration, or
         True for a tqdm bar labelled ``label`` (False: silent).
       checkpoint: called with a snapshot (a dict of the whole run state, see
-        ``save_snapshot``) every ``checkpoint_every`` iterations, after the last
-        one, and on Ctrl-C — at the end of the running iteration, after which
+        ``checkpoint.save_snapshot``) every ``checkpoint_every`` iterations, after the
+        last one, and on Ctrl-C — at the end of the running iteration, after which
         KeyboardInterrupt is raised.
       resume: a snapshot to continue: with the same objective and config the
         result is exactly that of the uninterrupted run.
@@ -223,16 +179,158 @@ def run(
     return loop.result()
 
 
+def round_seed(seed: int, round_: int) -> int:
+    """The PRNG seed of extra round ``round_`` (1-based) of a run with ``seed``."""
+    ss = np.random.SeedSequence([EXTENSION_STREAM, int(seed), int(round_)])
+    return int(ss.generate_state(1)[0] & 0x7FFFFFFF)
+
+
+def round_start(start, seed: int, round_: int, how: str = "start") -> np.ndarray:
+    """The start (4, 5) [deg] of extra round ``round_``: ``start`` itself (``how``
+    "start") or a uniform draw over the bounds (Eqs. 23–26) with ``start``'s fixed
+    entries ("fresh"), from a seed of (``seed``, ``round_``)."""
+    from mjx_gait.gait import FREE, LOWER, UPPER
+
+    start = np.asarray(start, float)
+    if how == "start":
+        return start.copy()
+    if how != "fresh":
+        raise ValueError(f"extra_start must be one of {', '.join(EXTRA_STARTS)}, got {how!r}")
+    rng = np.random.default_rng(np.random.SeedSequence([EXTENSION_STREAM, int(seed),
+                                                        int(round_), 1]))  # fmt: skip
+    u = rng.uniform(size=start.shape)
+    return np.where(FREE, np.clip(LOWER + u * (UPPER - LOWER), LOWER, UPPER), start)
+
+
+def run_until_feasible(
+    objective: Callable,
+    start,
+    *,
+    method: str = "sa",
+    iterations: int | None = None,
+    seed: int = 0,
+    config: dict | None = None,
+    extra_rounds: int | None = None,
+    extra_start: str | None = None,
+    progress: bool | Callable[[Progress], None] = False,
+    label: str = "SA",
+    checkpoint: Callable[[dict], None] | None = None,
+    checkpoint_every: int = 25,
+    resume: dict | None = None,
+    announce: Callable[[str], None] | None = None,
+) -> dict:
+    """``run``, and when it ends with no feasible design, up to ``extra_rounds`` further
+    rounds of the same method and ``iterations`` (seeds ``round_seed(seed, r)``, starts
+    ``round_start(start, seed, r, extra_start)``), stopping after the first round that
+    finds one (docs/annealing.md "When a run finds no walker").
+
+    ``extra_rounds`` / ``extra_start`` default to ``config``'s (``DEFAULTS``: 2 rounds,
+    from the start design).  The result is that of the first run if it found a feasible
+    design (and then equal to ``run``'s, plus ``"extension"``); otherwise the found
+    round's best (or, if none found one, the lowest F of all rounds), the histories of
+    all rounds joined (a round's iterations offset by ``r × iterations``, its rows marked
+    ``"round"``), ``rollouts`` of them all, and ``"extension"``: ``{"budget_rounds",
+    "start", "rounds", "iterations", "rollouts", "found", "seeds"}`` (rounds, iterations
+    and rollouts of the extra rounds only; ``rounds`` 0 when the first run found one).
+
+    ``checkpoint`` / ``resume``: as ``run``'s; a snapshot taken in an extra round carries
+    ``"extension"`` (the round and the results before it), so a resumed run goes on in
+    that round and ends with exactly the uninterrupted result.  ``announce``: called with
+    a one-line text when the extension starts and at each round (None: silent).
+    """
+    cfg = dict(DEFAULTS, **(config or {}))
+    rounds = int(cfg["extra_rounds"] if extra_rounds is None else extra_rounds)
+    how = cfg["extra_start"] if extra_start is None else extra_start
+    if rounds < 0:
+        raise ValueError(f"extra_rounds must be >= 0, got {rounds}")
+    if how not in EXTRA_STARTS:
+        raise ValueError(f"extra_start must be one of {', '.join(EXTRA_STARTS)}, got {how!r}")
+    if iterations is None:
+        iterations = default_iterations(method)
+    say = announce or (lambda text: None)
+    common = dict(method=method, iterations=iterations, config=config, progress=progress,
+                  checkpoint_every=checkpoint_every)  # fmt: skip
+    ext = (resume or {}).get("extension")
+    if ext is None:
+        main = run(objective, start, seed=seed, label=label, checkpoint=checkpoint,
+                   resume=resume, **common)  # fmt: skip
+        done, first_round, resume = [], 1, None
+    else:
+        main, done, first_round = ext["main"], list(ext["rounds"]), int(ext["round"])
+    if main["best"]["feasible"] or rounds == 0:
+        return dict(main, extension=_extension(rounds, how, [], seed, False))
+    if ext is None:
+        say(f"no feasible design after {iterations} iterations: up to {rounds} more "
+            f"round(s) of {method} ({iterations} iterations each, from "
+            f"{'the start design' if how == 'start' else 'uniform draws'})")  # fmt: skip
+    for r in range(first_round, rounds + 1):
+        state = {"round": r, "main": main, "rounds": list(done)}
+        save = None if checkpoint is None else (
+            lambda snap, state=state: checkpoint(dict(snap, extension=state)))  # fmt: skip
+        say(f"extra round {r}/{rounds} (seed {round_seed(seed, r)})")
+        out = run(objective, round_start(start, seed, r, how), seed=round_seed(seed, r),
+                  label=f"{label} round {r}/{rounds}", checkpoint=save, resume=resume,
+                  **common)  # fmt: skip
+        resume = None
+        done.append(out)
+        if out["best"]["feasible"]:
+            break
+    return _joined(main, done, rounds, how, seed, iterations)
+
+
+def _extension(budget, how, done, seed, found) -> dict:
+    return {
+        "budget_rounds": budget,
+        "start": how,
+        "rounds": len(done),
+        "iterations": int(sum(_iterations_of(o) for o in done)),
+        "rollouts": int(sum(o["rollouts"] for o in done)),
+        "found": bool(found),
+        "seeds": [round_seed(seed, r) for r in range(1, len(done) + 1)],
+    }
+
+
+def _iterations_of(out) -> int:
+    return int(out.get("iterations", 0))
+
+
+def _joined(main, done, budget, how, seed, iterations) -> dict:
+    history = list(main["history"])
+    for r, o in enumerate(done, 1):
+        history += [dict(row, iteration=row["iteration"] + r * iterations, round=r)
+                    for row in o["history"]]  # fmt: skip
+    found = bool(done) and done[-1]["best"]["feasible"]
+    runs = [main] + done
+    if found:
+        pick = len(done)
+    else:
+        values = [np.inf if o["best"]["objective"] is None else o["best"]["objective"]
+                  for o in runs]  # fmt: skip
+        pick = int(np.argmin(values))
+    chosen = runs[pick]
+    best = dict(chosen["best"], round=pick,
+                iteration=chosen["best"]["iteration"] + pick * iterations)  # fmt: skip
+    first = next((r["iteration"] for r in history if not r.get("event")), None)
+    out = dict(chosen, history=history, best=best, first_feasible_iteration=first,
+               rollouts=int(sum(o["rollouts"] for o in runs)))  # fmt: skip
+    out["extension"] = _extension(budget, how, done, seed, found)
+    return out
+
+
 class _Loop:
-    """The state of one ``run``: kernel state, key, history and bests."""
+    """The state of one ``run``: kernel state, key, history and bests.  It reads the
+    kernel only through its common interface (``anneal.Annealer``: ``bests``,
+    ``current``, ``rescore``, ``diagnostics``)."""
 
     def __init__(self, objective, start, method, iterations, seed, config):
+        from mjx_gait import anneal
+
         self.cfg = dict(DEFAULTS, **(config or {}))
-        self.kernel, self.ask, self.tell = _compiled(method, iterations, self.cfg)
+        self.kernel, self.ask, self.tell = anneal.compiled(method, iterations, self.cfg)
         self.objective, self.start, self.method, self.seed = objective, start, method, seed
         self.iterations = iterations
-        self.batch = method != "sa"  # K proposals per iteration, one objective call
-        self.k = int(self.cfg["replicas"]) if self.batch else 1
+        # proposals per iteration, the width of every objective call
+        self.k = 1 if method == "sa" else int(self.cfg["replicas"])
 
     def _stage(self, it: int):
         """The objective's floor-set stage at iteration ``it`` (None: it has none)."""
@@ -260,17 +358,10 @@ class _Loop:
         import jax
         import jax.numpy as jnp
 
+        from mjx_gait import checkpoint as ckpt
+
         template = self.kernel.init(jnp.asarray(self.start), 0.0, False)
-        missing = [f for f in template._fields if f not in snap["state"]]
-        if missing:
-            raise ValueError(
-                f"the checkpoint has no {', '.join(missing)} in its {self.method} state "
-                "(written by an older mjx_gait): it cannot be resumed by this one"
-            )
-        self.state = template._replace(
-            **{f: jnp.asarray(snap["state"][f], getattr(template, f).dtype)
-               for f in template._fields}
-        )  # fmt: skip
+        self.state = ckpt.state_from(template, snap["state"], what=self.method)
         self.key = jax.random.wrap_key_data(jnp.asarray(snap["key"], jnp.uint32))
         self.history = list(snap["history"])
         self.best_outcome = dict(snap["best_outcome"])
@@ -280,57 +371,65 @@ class _Loop:
         if self._stage(self.done) is not None:
             self.objective.renew(self._stage(self.done))
 
-    def rescore(self):
-        """After the objective's floor set is renewed: the kernel's current designs and
-        its bests get their F on the new set, so proposals and incumbents are compared on
-        the same floors.  A best feasible design that is not feasible on the new set
-        keeps its place in the history (it was on its own set) but any feasible
-        proposal now replaces it (its F becomes +inf)."""
-        import jax.numpy as jnp
+    def _evaluate(self, designs) -> Evaluation:
+        """The objective of any number of designs in calls of its usual width K
+        (padded with the last design: no new shape, no new compile)."""
+        parts = []
+        for a in range(0, len(designs), self.k):
+            chunk = designs[a : a + self.k]
+            m = len(chunk)
+            pad = np.concatenate([chunk, np.repeat(chunk[-1:], self.k - m, axis=0)])
+            parts.append((self.objective(pad), m))
+            self.rollouts += self.k
+        return Evaluation(
+            np.concatenate([np.asarray(e.value, float)[:m] for e, m in parts]),
+            np.concatenate([np.asarray(e.feasible, bool)[:m] for e, m in parts]),
+            {n: np.concatenate([np.asarray(e.outcome[n])[:m] for e, m in parts])
+             for n in parts[0][0].outcome},
+        )  # fmt: skip
+
+    def rescore(self, it: int):
+        """After the objective's floor set is renewed (before iteration ``it``): the
+        kernel's current designs, its best and its best feasible design get their F on
+        the new set, so that proposals and incumbents are compared on the same floors, and
+        the reported best's outcome and F come from the same floors.  A best feasible
+        design that is still feasible keeps its place with its new outcome and F; one that
+        is not is dropped (an event row in the history; the run is then not feasible until
+        a proposal is), and the best design (lowest F on the new set among those designs)
+        is reported with its new outcome.  Works for every method (``Annealer.rescore``)."""
+        from mjx_gait import anneal
 
         s = self.state
-        if not hasattr(s, "best_value") or self.method == "cmaes":
-            raise ValueError(
-                f"floor renewal supports sa, chains, restarts and pt, not {self.method}"
-            )
-        if self.batch:
-            cur = self.objective(np.asarray(s.designs))
-            inc = self.objective(
-                np.stack(
-                    [np.asarray(s.best_design), np.asarray(s.feasible_design)]  # fmt: skip
-                    + [np.asarray(s.best_design)] * (self.k - 2)
-                )
-            )
-            n = 2 * self.k  # two calls of K designs
-        else:
-            # one design a call: the objective's usual shape (no new compile)
-            cur = self.objective(np.asarray(s.design)[None])
-            best = self.objective(np.asarray(s.best_design)[None])
-            feas = self.objective(np.asarray(s.feasible_design)[None])
-            inc = Evaluation(np.concatenate([best.value, feas.value]),
-                             np.concatenate([best.feasible, feas.feasible]), {})  # fmt: skip
-            n = 3
-        best_v, feas_v, feas_ok = float(inc.value[0]), float(inc.value[1]), bool(inc.feasible[1])
-        values = np.asarray(cur.value, float)
-        had_feasible = np.isfinite(float(s.feasible_value))
-        best = min(best_v, float(np.min(values)))
-        feasible = feas_v if had_feasible and feas_ok else np.inf
-        fields = dict(
-            best_value=jnp.asarray(best, s.best_value.dtype),
-            feasible_value=jnp.asarray(feasible, s.feasible_value.dtype),
+        b = s.bests
+        cur = np.asarray(self.kernel.current(s), float)
+        w = len(cur)
+        incumbents = np.stack(
+            [np.asarray(b.best_design, float), np.asarray(b.feasible_design, float)]
         )
-        if self.batch:
-            fields["values"] = jnp.asarray(values, s.values.dtype)
-            if hasattr(s, "chain_best"):
-                fields["chain_best"] = jnp.asarray(values, s.chain_best.dtype)
-        else:
-            fields["value"] = jnp.asarray(values[0], s.value.dtype)
-        if best_v > float(np.min(values)):  # a current design is now the best on this set
-            i = int(np.argmin(values))
-            d = np.asarray(s.designs)[i] if self.batch else np.asarray(s.design)
-            fields["best_design"] = jnp.asarray(d, s.best_design.dtype)
-        self.state = s._replace(**fields)
-        self.rollouts += n
+        designs = np.concatenate([cur, incumbents])
+        ev = self._evaluate(designs)
+        values = np.where(np.isnan(ev.value), np.inf, ev.value)
+        had = self.best_feasible and np.isfinite(float(b.feasible_value))
+        f = w + 1  # the incumbent's row
+        keep = had and bool(ev.feasible[f]) and np.isfinite(values[f])
+        i = int(np.argmin(values))  # the lowest F on the new set (a current one on a tie)
+        outcome = {n: float(v[f]) for n, v in ev.outcome.items()}
+        if keep:
+            self.best_outcome = outcome
+        elif had:
+            row = {"iteration": it, "event": "incumbent dropped: not feasible on the new floors"}
+            row.update(res.outcome_dict(outcome))
+            row["objective"] = round(float(values[f]), 4) if np.isfinite(values[f]) else None
+            row["rollouts"] = self.rollouts
+            self.history.append(row)
+            self.best_feasible = False
+        if not self.best_feasible:
+            self.best_outcome = {n: float(v[i]) for n, v in ev.outcome.items()}
+        bests = anneal.Bests(
+            designs[i], values[i], designs[f] if keep else np.asarray(b.feasible_design),
+            values[f] if keep else np.inf,
+        )  # fmt: skip
+        self.state = self.kernel.rescore(s, values[:w], bests)
 
     def step(self, it: int):
         import jax
@@ -339,17 +438,12 @@ class _Loop:
         stage = self._stage(it)
         if stage is not None and stage != self._stage(it - 1):
             self.objective.renew(stage)
-            self.rescore()
+            self.rescore(it)
         self.key, k1, k2 = jax.random.split(self.key, 3)
         x = np.asarray(self.ask(k1, self.state))
-        xs = x if self.batch else x[None]
+        xs = x if x.ndim == 3 else x[None]  # sa asks one (4, 5) design
         ev = self.objective(xs)
-        if self.batch:
-            self.state, info = self.tell(k2, self.state, jnp.asarray(xs), ev.value, ev.feasible)
-        else:
-            self.state, info = self.tell(
-                k2, self.state, jnp.asarray(x), ev.value[0], ev.feasible[0]
-            )
+        self.state, info = self.tell(k2, self.state, jnp.asarray(xs), ev.value, ev.feasible)
         j = int(info.best_proposal)
         self.rollouts += self.k
         if bool(info.new_best_feasible):
@@ -359,29 +453,31 @@ class _Loop:
         elif not self.best_feasible:
             values = np.where(np.isnan(ev.value), np.inf, ev.value)
             i = int(np.argmin(values))
-            if values[i] <= float(self.state.best_value) and values[i] < np.inf:
+            if values[i] <= float(self.state.bests.best_value) and values[i] < np.inf:
                 self.best_outcome = {n: float(v[i]) for n, v in ev.outcome.items()}
                 self.best_iteration = it
         self.done = it
 
+    def _rows(self):
+        return [r for r in self.history if not r.get("event")]
+
     def progress(self, it: int) -> Progress:
-        s = self.state
-        best_y = self.history[-1]["y_d"] if self.history else None
-        swap = cold = None
-        if self.method == "pt":
-            swap, cold = float(s.swap_rate), float(s.values[0])
-        elif self.method in ("chains", "restarts"):
-            cold = float(np.min(np.asarray(s.values)))
+        rows = self._rows()
+        best_y = rows[-1].get("y_d") if rows and self.best_feasible else None
+        d = self.kernel.diagnostics(self.state)
         return Progress(
-            it, self.iterations, float(s.best_value), len(self.history), best_y, swap, cold
-        )
+            it, self.iterations, float(self.state.bests.best_value), len(rows), best_y,
+            d.get("swap_acceptance"), d.get("coldest_value"),
+        )  # fmt: skip
 
     def snapshot(self, it: int) -> dict:
         import jax
 
+        from mjx_gait import checkpoint as ckpt
+
         return {
             "iteration": it,
-            "state": {f: np.asarray(getattr(self.state, f)) for f in self.state._fields},
+            "state": ckpt.state_arrays(self.state),
             "key": np.asarray(jax.random.key_data(self.key)),
             "history": [dict(r) for r in self.history],  # copies: the run goes on
             "best_outcome": dict(self.best_outcome),
@@ -391,9 +487,10 @@ class _Loop:
         }
 
     def result(self) -> dict:
-        s = self.state
-        design = s.feasible_design if self.best_feasible else s.best_design
-        value = float(s.feasible_value if self.best_feasible else s.best_value)
+        b = self.state.bests
+        design = b.feasible_design if self.best_feasible else b.best_design
+        value = float(b.feasible_value if self.best_feasible else b.best_value)
+        rows = self._rows()
         out = {
             "history": self.history,
             "best": {
@@ -403,49 +500,16 @@ class _Loop:
                 "iteration": self.best_iteration,
                 "objective": round(value, 4) if np.isfinite(value) else None,
             },
-            "first_feasible_iteration": self.history[0]["iteration"] if self.history else None,
+            "first_feasible_iteration": rows[0]["iteration"] if rows else None,
             "rollouts": self.rollouts,
             "method": self.method,
             "replicas": self.k,
+            "iterations": self.done,
         }
-        if self.method == "pt":
-            out["ladder"] = [float(f"{t:.6g}") for t in np.asarray(s.temperatures).tolist()]
+        ladder = self.kernel.diagnostics(self.state).get("ladder")
+        if ladder is not None:
+            out["ladder"] = [float(f"{t:.6g}") for t in ladder]
         return out
-
-
-#: the config entries ``make_annealer`` reads: runs that agree on them (and on the
-#: method and the iteration count) share one kernel and its compiled ask / tell
-KERNEL_KEYS = ("replicas", "t_start", "t_end", "step_start", "step_end", "explore_fraction",
-               "move_prob", "ladder_ratio", "restart_after", "restart_to",
-               "restart_reset_clock", "adapt_ladder", "target_swap", "cmaes_sigma")  # fmt: skip
-
-
-def _compiled(method: str, iterations: int, cfg: dict):
-    """(kernel, jitted ask, jitted tell) of ``make_annealer(method, iterations, cfg)``,
-    reused by later runs with the same settings (seeds of a study, a resume in the same
-    process): the same programs, compiled once."""
-    try:
-        key = (method, int(iterations)) + tuple(
-            (k, type(cfg.get(k)).__name__, cfg.get(k)) for k in KERNEL_KEYS
-        )
-        hash(key)
-    except TypeError:  # an unhashable setting: build it afresh
-        return _build(method, iterations, cfg)
-    if key not in _KERNELS:
-        if len(_KERNELS) >= 32:
-            _KERNELS.pop(next(iter(_KERNELS)))
-        _KERNELS[key] = _build(method, iterations, cfg)
-    return _KERNELS[key]
-
-
-_KERNELS: dict = {}
-
-
-def _build(method, iterations, cfg):
-    import jax
-
-    kernel = make_annealer(method, iterations, cfg)
-    return kernel, jax.jit(kernel.ask), jax.jit(kernel.tell)
 
 
 def _row(it: int, ev: Evaluation, j: int) -> dict:
@@ -478,83 +542,3 @@ class _DeferredInterrupt:
 
             signal.signal(signal.SIGINT, self._old)
             self._old = None
-
-
-class _Bar:
-    """``progress=True``: a tqdm bar showing the best F, or the best Y_d once feasible,
-    and where the method has them the coldest / best current chain's F and the swap rate."""
-
-    def __init__(self, total: int, label: str, initial: int):
-        from tqdm.auto import tqdm
-
-        self.bar = tqdm(total=total, initial=initial, desc=label, unit="it", dynamic_ncols=True)
-
-    def __call__(self, p: Progress):
-        self.bar.update(1)
-        if p.best_y_d is not None:
-            post = dict(best_Yd=f"{p.best_y_d:.1f} mm", feasible=p.n_feasible)
-        else:
-            post = dict(best_F=f"{p.best_value:.1f}", feasible=0)
-        if p.coldest_value is not None:
-            post["cold_F"] = f"{p.coldest_value:.1f}"
-        if p.swap_acceptance is not None:
-            post["swap"] = f"{p.swap_acceptance:.2f}"
-        self.bar.set_postfix(post)
-
-    def close(self):
-        self.bar.close()
-
-
-def _progress_callback(progress, total, label, initial):
-    if progress is True:
-        return _Bar(total, label, initial)
-    return progress or None
-
-
-# ------------------------------------------------------------ snapshots
-
-
-def save_snapshot(path: str, snap: dict, meta: dict) -> None:
-    """Write a ``run`` snapshot plus ``meta`` (config, stage, ...) as a checkpoint."""
-    from mjx_gait import checkpoint as ckpt
-
-    arrays = {f"state.{f}": v for f, v in snap["state"].items()}
-    arrays["key"] = snap["key"]
-    rest = {k: v for k, v in snap.items() if k not in ("state", "key")}
-    ckpt.save(path, dict(meta, snapshot=rest), arrays)
-
-
-def snapshot_from(meta: dict, arrays: dict) -> dict:
-    """The ``run(resume=...)`` snapshot of a loaded checkpoint."""
-    snap = dict(meta["snapshot"])
-    snap["state"] = {k[6:]: v for k, v in arrays.items() if k.startswith("state.")}
-    snap["key"] = arrays["key"]
-    return snap
-
-
-# ------------------------------------------------------------ tables
-
-
-def format_history(history: list, title: str = "Feasible results (Tab. 3)") -> str:
-    """The Tab. 3 layout of a ``run`` history (Y_d, X_d, Z_h [mm], R_d [deg])."""
-    lines = [
-        title,
-        f"{'Run':>5} {'Y_d':>8} {'X_d':>8} {'R_d':>7} {'Z_h':>7} {'N_s':>4}  Feasibility",
-    ]
-    for r in history:
-        lines.append(
-            f"{r['iteration']:5d} {r['y_d']:8.1f} {r['x_d']:8.1f} {r['r_d']:7.1f} "
-            f"{r['z_h']:7.1f} {r['n_s']:4d}  Feasible"
-        )
-    if not history:
-        lines.append("  (no feasible design found)")
-    return "\n".join(lines)
-
-
-def format_design(design, title: str) -> str:
-    """A (4, 5) design [deg] in the Tab. 4 layout."""
-    d = np.asarray(design)
-    lines = [title, f"{'Function':8s} " + " ".join(f"{c + '_i':>7s}" for c in "abcde")]
-    for i in range(4):
-        lines.append(f"GF_{i + 1:<5d} " + " ".join(f"{v:7.1f}" for v in d[i]))
-    return "\n".join(lines)

@@ -409,7 +409,7 @@ def test_nan_is_never_accepted_nor_best_in_the_kernels():
         s, info = tell(jnp.zeros(k), *extra, state, props, jnp.full(k, jnp.nan), True)
         assert not np.any(np.asarray(info.accepted)) and not bool(info.new_best_feasible)
         assert float(s.best_value) == 5.0
-        for leaf in s:
+        for leaf in jax.tree_util.tree_leaves(s):
             assert not np.any(np.isnan(np.asarray(leaf, np.float64)))
     # CMA-ES: a NaN candidate gets weight 0 (as +inf); all NaN: nothing but the counters moves
     es = anneal.cma_es(k, sigma=0.2)
@@ -418,7 +418,8 @@ def test_nan_is_never_accepted_nor_best_in_the_kernels():
     u = jnp.full(17, 0.5)
     with_nan, _ = tell(u, state, x, jnp.array([jnp.nan, jnp.nan, jnp.nan, 1.0]), True)
     with_inf, _ = tell(u, state, x, jnp.array([jnp.inf, jnp.inf, jnp.inf, 1.0]), True)
-    for a, b in zip(with_nan, with_inf, strict=True):
+    for a, b in zip(jax.tree_util.tree_leaves(with_nan), jax.tree_util.tree_leaves(with_inf),
+                    strict=True):  # fmt: skip
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     all_nan, info = tell(u, state, x, jnp.full(k, jnp.nan), True)
     for name in ("mean", "sigma", "cov", "path_sigma", "path_c"):
@@ -597,3 +598,148 @@ def test_the_command_writes_method_replicas_and_ladder(tmp_path, monkeypatch):
     assert doc["ladder"] == sorted(doc["ladder"])
     # the coldest is T of the last iteration: 50 held for 1, then decaying to 0.2 over 2
     assert doc["ladder"][0] == pytest.approx(50.0 * (0.2 / 50.0) ** 0.5, rel=1e-5)
+
+
+# ---------------------------------------------------------------- floor renewal (every method)
+
+
+class _Staged:
+    """An analytic objective with a floor schedule, as robust's ``SampledObjective``:
+    stage 0 is ``_toy``; from iteration ``every + 1`` on (stage 1) every Y_d is 50 mm
+    lower, and a design is feasible only if ``keep`` and it was feasible at stage 0
+    (keep=True: the incumbent survives and no new proposal can be feasible; keep=False:
+    nothing is feasible on the new floors)."""
+
+    def __init__(self, every: int, keep: bool):
+        self.every, self.keep, self.stage, self.seen = every, keep, None, []
+
+    def stage_of(self, it: int) -> int:
+        return 0 if it <= 0 else (int(it) - 1) // self.every
+
+    def renew(self, stage: int) -> None:
+        self.stage = stage
+
+    def __call__(self, designs):
+        d = np.asarray(designs, np.float64)
+        ev = _toy(d)
+        if self.stage == 0:
+            self.seen += [x for x, ok in zip(d, ev.feasible, strict=True) if ok]
+            return ev
+        y = ev.outcome["y_d"] - 50.0
+        seen = np.asarray(self.seen).reshape(-1, 4, 5)
+        ok = np.array([self.keep and bool(np.any(np.max(np.abs(seen - x), axis=(1, 2)) < 1e-4))
+                       for x in d])  # fmt: skip
+        out = dict(ev.outcome, y_d=y)
+        return search.Evaluation(np.where(ok, -y, -y + 30.0), ok, out)
+
+
+#: a design feasible for ``_toy`` (q < 1, b_2 >= 18): every run has an incumbent at once
+FEASIBLE_START = np.asarray(TARGET).copy()
+FEASIBLE_START[1, 1] = 20.0
+
+
+@pytest.mark.parametrize("method", search.METHODS)
+def test_a_renewal_reports_the_incumbent_on_the_new_floors_or_drops_it(method):
+    """The reported best's outcome and F come from the same (the last) floors: a surviving
+    incumbent carries its new outcome; one that fails the new set is dropped (an event row),
+    and the run then reports no feasible design.  Every method, cmaes included (before:
+    cmaes refused; the others reported the stale incumbent as feasible, old outcome)."""
+    for keep in (True, False):
+        f = _Staged(every=10, keep=keep)
+        out = search.run(f, FEASIBLE_START, method=method, iterations=14, seed=3, config=CFG)
+        assert out["history"][0]["iteration"] == 0  # the start: feasible on the first floors
+        b = out["best"]
+        again = f(np.asarray(b["design"])[None])  # on the last floors
+        assert b["outcome"]["y_d"] == pytest.approx(float(again.outcome["y_d"][0]), abs=1e-3)
+        assert b["objective"] == pytest.approx(float(again.value[0]), abs=1e-3)
+        events = [r for r in out["history"] if r.get("event")]
+        assert b["feasible"] is keep and bool(again.feasible[0]) is keep, (method, keep)
+        if keep:
+            assert not events
+        else:
+            assert [r["iteration"] for r in events] == [11], method
+            assert "incumbent dropped" in search.format_history(out["history"])
+            assert all(r["iteration"] <= 10 for r in out["history"] if not r.get("event"))
+        assert out["rollouts"] == 1 + 14 * out["replicas"] + (
+            3 if method == "sa" else 2 * out["replicas"] if method in BATCH[:3] else 4
+        )
+
+
+# ---------------------------------------------------------------- run_until_feasible
+
+#: moves so small that a run stays within 0.1 % of each bound's width of its start
+TINY = dict(CFG, step_start=1e-4, step_end=1e-4, restart_to="best")
+
+
+def _far(designs):
+    """Feasible only 10 % of a bound's width or more away from START in some free entry
+    (Y_d = 100 × that distance): a run of TINY moves from START can never be feasible."""
+    d = np.asarray(designs, np.float64)
+    dist = np.max(np.where(mg.FREE, np.abs(d - np.asarray(START)) / np.asarray(WIDTH), 0.0),
+                  axis=(1, 2))  # fmt: skip
+    ok = dist > 0.1
+    y = 100.0 * dist
+    out = {"y_d": y, "x_d": 0 * y, "r_d": 0 * y, "z_h": 0 * y + 215.9, "n_s": np.full(len(y), 240)}
+    return search.Evaluation(np.where(ok, -y, -y + 30.0), ok, out)
+
+
+@pytest.mark.parametrize("method", ["sa", "restarts"])
+def test_a_run_without_a_walker_goes_on_with_fresh_rounds(method):
+    kw = dict(method=method, iterations=8, seed=4, config=TINY, extra_start="fresh")
+    main = search.run(_far, START, method=method, iterations=8, seed=4, config=TINY)
+    assert not main["best"]["feasible"]  # the first round cannot find one
+    said = []
+    out = search.run_until_feasible(_far, START, extra_rounds=3, announce=said.append, **kw)
+    x = out["extension"]
+    k = 1 if method == "sa" else 4
+    per_round = 1 + 8 * k
+    assert out["best"]["feasible"] and x["found"] and x["rounds"] == 1
+    assert x["iterations"] == 8 and x["rollouts"] == per_round
+    assert out["rollouts"] == 2 * per_round and x["budget_rounds"] == 3
+    assert x["seeds"] == [search.round_seed(4, 1)] and x["start"] == "fresh"
+    rows = [r for r in out["history"] if not r.get("event")]
+    assert rows and all(r["round"] == 1 and 8 <= r["iteration"] <= 16 for r in rows)
+    assert out["best"]["round"] == 1 and 8 <= out["best"]["iteration"] <= 16
+    assert _far(np.asarray(out["best"]["design"])[None]).feasible[0]
+    assert len(said) == 2 and "no feasible design after 8 iterations" in said[0]
+    # the same call, the same result; no budget: the empty first round, recorded
+    again = search.run_until_feasible(_far, START, extra_rounds=3, **kw)
+    assert json.dumps(again) == json.dumps(out)
+    none = search.run_until_feasible(_far, START, extra_rounds=0, **kw)
+    assert not none["best"]["feasible"] and none["extension"]["rounds"] == 0
+    assert none["best"] == main["best"]
+
+
+def test_an_extension_that_finds_nothing_stops_at_its_budget_and_a_found_run_has_none():
+    def never(designs):
+        ev = _far(designs)
+        return search.Evaluation(ev.value + 30.0, np.zeros(len(ev.value), bool), ev.outcome)
+
+    out = search.run_until_feasible(never, START, method="restarts", iterations=5, seed=1,
+                                    config=TINY, extra_rounds=2, extra_start="fresh")  # fmt: skip
+    x = out["extension"]
+    assert not out["best"]["feasible"] and not x["found"]
+    assert x["rounds"] == 2 and x["iterations"] == 10 and out["rollouts"] == 3 * (1 + 5 * 4)
+    assert len(x["seeds"]) == 2 and x["seeds"][0] != x["seeds"][1]
+    found = search.run_until_feasible(_toy, FEASIBLE_START, method="restarts", iterations=5,
+                                      seed=1, config=CFG)  # fmt: skip
+    plain = search.run(_toy, FEASIBLE_START, method="restarts", iterations=5, seed=1, config=CFG)
+    assert found["best"]["feasible"] and found["extension"]["rounds"] == 0
+    assert {k: v for k, v in found.items() if k != "extension"} == plain
+    with pytest.raises(ValueError, match="extra_start"):
+        search.run_until_feasible(_toy, START, config=CFG, extra_start="random")
+
+
+def test_resume_inside_an_extra_round_equals_the_uninterrupted_run(tmp_path):
+    kw = dict(method="restarts", iterations=8, seed=4, config=TINY, extra_rounds=2,
+              extra_start="fresh", checkpoint_every=3)  # fmt: skip
+    snaps = []
+    straight = search.run_until_feasible(_far, START, checkpoint=snaps.append, **kw)
+    inside = [s for s in snaps if s.get("extension") and s["iteration"] == 6]
+    assert len(inside) == 1 and inside[0]["extension"]["round"] == 1
+    path = str(tmp_path / "c.npz")  # through the file, as the command does
+    ckpt.save_snapshot(path, inside[0], {"config": TINY})
+    resumed = search.run_until_feasible(_far, START, resume=ckpt.snapshot_from(*ckpt.load(path)),
+                                        **kw)  # fmt: skip
+    assert json.dumps(resumed) == json.dumps(straight)
+    assert straight["extension"]["rounds"] == 1

@@ -84,6 +84,13 @@ def positive_int(text: str) -> int:
     return v
 
 
+def nonnegative_int(text: str) -> int:
+    v = _number(int, text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
 def positive_float(text: str) -> float:
     v = _number(float, text)
     if v <= 0:
@@ -112,14 +119,16 @@ CONFIG_OPTIONS = ("iterations", "seed", "method", "replicas", "start", "friction
 
 def add_run_args(p: argparse.ArgumentParser, engine_help: str | None = None) -> None:
     """The options shared by ``python -m mjx_gait.sa`` and ``.robust``."""
-    from mjx_gait.search import BATCH_ITERATIONS, DEFAULTS, METHODS, SA_ITERATIONS
+    from mjx_gait.search import ALGORITHM_DEFAULTS as DEFAULTS
+    from mjx_gait.search import BATCH_ITERATIONS, METHODS, SA_ITERATIONS
+    from mjx_gait.settings import RUN_DEFAULTS as RUN
 
     p.add_argument(
         "--iterations", type=positive_int, default=None,
         help=f"iterations of the deterministic search (default {SA_ITERATIONS} for --method sa, "
         f"{BATCH_ITERATIONS} for the batch methods)",
     )  # fmt: skip
-    p.add_argument("--seed", type=int, default=None, help="PRNG seed (default 0)")
+    p.add_argument("--seed", type=int, default=None, help=f"PRNG seed (default {DEFAULTS['seed']})")
     p.add_argument(
         "--method", choices=METHODS, default=None,
         help=f"restarts: K SA chains in one batch, a stagnating chain restarted from the best "
@@ -134,15 +143,15 @@ def add_run_args(p: argparse.ArgumentParser, engine_help: str | None = None) -> 
     p.add_argument(
         "--start", default=None,
         help=f"start design: a preset ({PRESET_NAMES}) or a design, results or key-frame "
-        "JSON file (default paper-initial)",
+        f"JSON file (default {RUN['start']})",
     )  # fmt: skip
     p.add_argument(
         "--friction", type=finite_float, default=None,
-        help="nominal floor friction mu_1 (> 0, default 0.1)",
+        help=f"nominal floor friction mu_1 (> 0, default {RUN['friction']})",
     )  # fmt: skip
     p.add_argument(
         "--restitution", type=finite_float, default=None,
-        help="nominal floor restitution mu_2 (in (0, 1), default 0.1)",
+        help=f"nominal floor restitution mu_2 (in (0, 1), default {RUN['restitution']})",
     )  # fmt: skip
     p.add_argument("--xml", default=None, help="another robot MJCF (same joints and actuators)")
     p.add_argument(

@@ -4,6 +4,7 @@
                           [--method sa|pt|chains|restarts|cmaes]
                           [--replicas 8] [--start paper-initial|FILE] [--out DIR]
                           [--friction 0.1] [--restitution 0.1] [--xml FILE]
+                          [--extra-rounds 2] [--extra-start start|fresh]
                           [--checkpoint-every 25] [--resume DIR]
                           [--no-figures] [--video]
 
@@ -16,6 +17,14 @@ nominal floor, records the Tab. 3 history (every iteration at which a new best
 feasible design appears), writes ``DIR/results.json`` and ``DIR/run.json`` and
 prints the table, then Figs. 5–9 as PNG (``--no-figures`` skips them) and, with
 ``--video``, ``walk.mp4``.
+
+A run that ends with no feasible design goes on (``search.run_until_feasible``,
+docs/annealing.md "When a run finds no walker"): up to ``--extra-rounds`` (default 2)
+further rounds of the same method and iteration count, each from the start design with a
+new seed (``--extra-start fresh``: from a uniform draw over the bounds), stopping after
+the first round that finds a walker; it says so as it goes, and ``results.json`` records
+the extension (``"extension"``: rounds, iterations, rollouts, found).  At most
+``(1 + extra rounds) × iterations`` iterations in all; ``--extra-rounds 0`` ends empty.
 
 The run state is checkpointed to ``DIR/checkpoint.npz`` every N iterations and
 on Ctrl-C; ``--resume DIR`` alone continues it with the options stored there
@@ -30,7 +39,9 @@ import sys
 import time
 
 from mjx_gait import search
+from mjx_gait.checkpoint import save_snapshot, snapshot_from
 from mjx_gait.cli import (
+    CONFIG_OPTIONS,
     ArgParser,
     add_run_args,
     describe,
@@ -39,19 +50,38 @@ from mjx_gait.cli import (
     given_options,
     interrupted_message,
     load_design,
+    nonnegative_int,
     resolve,
     start_evaluator,
     write_extras,
 )
+from mjx_gait.settings import RUN_DEFAULTS
+from mjx_gait.tables import format_design, format_history
 
 PROG = "python -m mjx_gait.sa"
 KIND = "sa"
+#: the sa command's config: the search algorithm's settings and the command settings
+DEFAULTS = {**search.ALGORITHM_DEFAULTS, **RUN_DEFAULTS}
+#: the config options of sa: the shared ones and the extension's budget
+OPTIONS = CONFIG_OPTIONS + ("extra_rounds", "extra_start")
 
 
 def parse_args(argv):
     p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument("--out", default=None, help="output folder (default runs/sa)")
     add_run_args(p)
+    d = search.ALGORITHM_DEFAULTS
+    p.add_argument(
+        "--extra-rounds", type=nonnegative_int, default=None,
+        help="when the run ends with no feasible design: at most this many further rounds "
+        "of the same method and iterations, stopping at the first that finds one (default "
+        f"{d['extra_rounds']}; 0: none)",
+    )  # fmt: skip
+    p.add_argument(
+        "--extra-start", choices=search.EXTRA_STARTS, default=None,
+        help="where each extra round starts: start (the start design, a new seed; the "
+        "default) or fresh (a uniform draw over the bounds)",
+    )  # fmt: skip
     args = p.parse_args(argv)
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
         p.error("--replicas must be >= 2 for --method pt")
@@ -81,7 +111,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     out_dir = args.out or args.resume or "runs/sa"
     try:
-        cfg, stored = resolve(search.DEFAULTS, given_options(args), args, KIND, PROG)
+        cfg, stored = resolve(DEFAULTS, given_options(args, OPTIONS), args, KIND, PROG)
         start, source, model = prepare(cfg, out_dir)
     except ValueError as exc:
         return fail(PROG, exc)
@@ -96,16 +126,22 @@ def main(argv=None) -> int:
     floor = (cfg["friction"], cfg["restitution"])
     objective = deterministic_objective(evaluate, floor, cfg["gamma"])
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
-    resume = search.snapshot_from(*stored) if stored else None
+    resume = snapshot_from(*stored) if stored else None
     meta = {"config": cfg, "kind": KIND, "layout": layout}
-    print(f"start: {source}" + (f"; resuming at iteration {resume['iteration']}" if resume else ""))
+    at = ""
+    if resume:
+        rnd = (resume.get("extension") or {}).get("round")
+        at = f"; resuming at iteration {resume['iteration']}" + (
+            f" of extra round {rnd}" if rnd else "")  # fmt: skip
+    print(f"start: {source}{at}")
     try:
-        out = search.run(
+        out = search.run_until_feasible(
             objective, start, method=cfg["method"], iterations=cfg["iterations"],
             seed=cfg["seed"], config=cfg, progress=not args.no_progress,
             label=cfg["method"].upper(),
-            checkpoint=lambda snap: search.save_snapshot(ckpt_path, snap, meta),
+            checkpoint=lambda snap: save_snapshot(ckpt_path, snap, meta),
             checkpoint_every=args.checkpoint_every, resume=resume,
+            announce=lambda text: print(f"{PROG}: {text}", flush=True),
         )  # fmt: skip
     except KeyboardInterrupt:
         print(interrupted_message(PROG, out_dir), file=sys.stderr)
@@ -124,9 +160,9 @@ def main(argv=None) -> int:
         "wall_s": round(wall, 2), **layout,
         "resumed_from_iteration": resume["iteration"] if resume else None,
     })  # fmt: skip
-    print(search.format_history(out["history"]))
+    print(format_history(out["history"]))
     b = out["best"]
-    print(search.format_design(b["design"], "Best design (Tab. 4 layout) [deg]"))
+    print(format_design(b["design"], "Best design (Tab. 4 layout) [deg]"))
     o = b["outcome"]
     print(
         f"best: Y_d {o['y_d']:.1f} mm, X_d {o['x_d']:.1f} mm, R_d {o['r_d']:.1f} deg, "
@@ -134,6 +170,13 @@ def main(argv=None) -> int:
         f" (iteration {b['iteration']}); first feasible at {out['first_feasible_iteration']}; "
         f"{out['rollouts']} rollouts in {wall:.0f} s"
     )
+    x = out["extension"]
+    if x["rounds"]:
+        print(
+            f"extension: {x['rounds']} extra round(s) of {x['budget_rounds']} allowed, "
+            f"{x['iterations']} iterations, {x['rollouts']} rollouts: "
+            + ("found a feasible design" if x["found"] else "no feasible design found")
+        )
     print(f"wrote {os.path.join(out_dir, 'results.json')}")
     write_extras(args, doc, out_dir, model, b, floor, PROG)
     return 0
