@@ -37,7 +37,15 @@ def test_short_run_writes_results(short_run):
     assert np.asarray(best["design"]).shape == (4, 5)
     assert set(best["outcome"]) == {"y_d", "x_d", "r_d", "z_h", "n_s"}
     assert isinstance(best["feasible"], bool)
-    assert doc["rollouts"] == 4  # the start and three proposals
+    # the start and three proposals, for the run and each extra round it needed
+    x = doc["extension"]
+    assert x["budget_rounds"] == 2 and x["start"] == "start"
+    assert doc["rollouts"] == 4 * (1 + x["rounds"]) and x["iterations"] == 3 * x["rounds"]
+    assert x["found"] == best["feasible"] or x["rounds"] == 0
+    if x["rounds"]:  # the run found no walker: it said so and went on
+        assert "no feasible design after 3 iterations: up to 2 more round(s)" in proc.stdout
+        assert f"extension: {x['rounds']} extra round(s)" in proc.stdout
+    assert x["rounds"] == 2 or best["feasible"]  # the budget is spent only if nothing is found
     assert "Feasible results (Tab. 3)" in proc.stdout
     assert "wall_s" in json.loads((out / "run.json").read_text())
     assert "wall_s" not in doc  # timing kept apart from the results
@@ -70,9 +78,21 @@ def test_engine_c_runs_the_search_in_c_mujoco(tmp_path):
     # the default search (restarts, K chains): the start, then K proposals per iteration
     k = search.DEFAULTS["replicas"]
     assert doc["method"] == search.DEFAULTS["method"] == "restarts" and doc["replicas"] == k
-    assert doc["rollouts"] == 1 + 3 * k
+    assert doc["rollouts"] == (1 + 3 * k) * (1 + doc["extension"]["rounds"])
     assert (run["devices"], run["chunk"]) == (1, None)  # the C engine's layout, not MJX's
     best = doc["best"]
     ref = mg.simulate_reference(np.asarray(best["design"]), friction=0.1, restitution=0.1)
     assert best["outcome"]["n_s"] == int(ref.n_s)
     assert best["outcome"]["y_d"] == pytest.approx(float(ref.y_d), abs=1e-4)  # float64, C
+
+
+def test_extra_rounds_option_is_documented_and_checked():
+    from mjx_gait.cli import sa
+
+    bad = run_cli("--extra-rounds", "-1")
+    assert bad.returncode == 2 and "--extra-rounds: must be >= 0" in bad.stderr, bad.stderr
+    shown = run_cli("--help")
+    assert shown.returncode == 0 and "--extra-rounds" in shown.stdout
+    assert "default 2" in " ".join(shown.stdout.split())
+    assert sa.parse_args(["--extra-rounds", "0"]).extra_rounds == 0
+    assert sa.DEFAULTS["extra_rounds"] == search.ALGORITHM_DEFAULTS["extra_rounds"] == 2

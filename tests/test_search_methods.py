@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import mjx_gait as mg
-from mjx_gait import anneal, search
+from mjx_gait import anneal, search, settings
 from mjx_gait import checkpoint as ckpt
 
 LOWER = jnp.asarray(mg.LOWER, jnp.float32)
@@ -743,3 +743,54 @@ def test_resume_inside_an_extra_round_equals_the_uninterrupted_run(tmp_path):
                                         **kw)  # fmt: skip
     assert json.dumps(resumed) == json.dumps(straight)
     assert straight["extension"]["rounds"] == 1
+
+
+# ---------------------------------------------------------------- layers and tables
+
+
+def test_the_loop_layers_import_no_jax_and_the_objective_runs_in_numpy():
+    code = ("import sys; import mjx_gait.objective, mjx_gait.search, mjx_gait.tables, "
+            "mjx_gait.checkpoint, mjx_gait.progress, mjx_gait.settings; "
+            "print(sorted(m for m in ('jax', 'mjx_gait.anneal', 'mjx_gait.rollout') "
+            "if m in sys.modules))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
+    from mjx_gait import objective as obj
+    from mjx_gait.outcome import Outcome
+
+    o = Outcome(*(np.array(v) for v in ([100.0, 50.0, np.nan], [0.0, 40.0, 0.0],
+                                        [1.0, 1.0, 1.0], [215.0, 215.0, 215.0])),
+                n_s=np.array([240, 240, 100]))  # fmt: skip
+    f, ok = obj.objective(o), obj.feasible(o)
+    assert isinstance(f, np.ndarray) and f.tolist() == [-100.0, -40.0, np.inf]
+    assert ok.tolist() == [True, False, False]
+    jf = obj.objective(Outcome(*(jnp.asarray(v) for v in o[:5])))
+    assert isinstance(jf, jax.Array) and np.asarray(jf).tolist() == f.tolist()
+    assert search.Evaluation is obj.Evaluation and search.DEFAULTS == {
+        **search.ALGORITHM_DEFAULTS,
+        **settings.RUN_DEFAULTS,
+    }
+    assert tuple(anneal.METHODS) == search.METHODS
+
+
+def test_one_table_formatter_gives_tab3_and_the_robust_tables():
+    from mjx_gait import robust, tables
+
+    rows = [{"iteration": 3, "y_d": 412.34, "x_d": -1.25, "r_d": 0.5, "z_h": 210.0, "n_s": 240,
+             "sigma_y_d": 1.5, "sigma_x_d": 0.25, "sigma_r_d": 0.125}]  # fmt: skip
+    text = tables.format_table("Robust feasible results (Tab. 5 and Tab. 6)",
+                               tables.ROBUST_COLUMNS, rows,
+                               empty="(no robust feasible design found)")  # fmt: skip
+    assert text == robust.format_robust_history(rows)
+    assert tables.format_table("Robust feasible results (Tab. 5 and Tab. 6)",
+                               tables.ROBUST_COLUMNS, [], empty="(no robust feasible design found)"
+                               ) == robust.format_robust_history([])  # fmt: skip
+    tab3 = search.format_history(rows).splitlines()
+    assert tab3[1].split() == ["Run", "Y_d", "X_d", "R_d", "Z_h", "N_s", "Feasibility"]
+    assert tab3[2] == "    3    412.3     -1.2     0.5   210.0  240  Feasible"
+    # an event row (no outputs) and a row with a missing output do not break it
+    odd = [{"iteration": 11, "event": "incumbent dropped"}, {"iteration": 12, "y_d": None}]
+    assert search.format_history(odd).splitlines()[2:] == [
+        "   11  incumbent dropped",
+        "   12        -        -       -       -    -  Feasible",
+    ]
