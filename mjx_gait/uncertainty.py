@@ -1,26 +1,29 @@
 """Spread of the outputs under uncertain floor (or other) parameters (docs/robust.md).
 
-Three estimators, all through the same batched, sharded evaluator:
+One family of estimators, all through the same batched evaluator (``engine.Evaluator``):
 
 * ``fosm`` — first-order second-moment (paper Eqs. 35–36):
   μ_Out = Out(x, U),  σ_Out = √(Σ_j (∂Out/∂u_j)² σ_j²), with ∂Out/∂u from
   ``jax.jacfwd`` through the whole rollout (forward mode goes through MJX's
   solver loop; reverse mode does not).  Values and Jacobians come out of one
-  call: a batch of designs → (values, Jacobians).
+  call: a batch of designs → (values, Jacobians).  MJX only (``gives_jacobians``).
 * ``finite_difference`` — central differences (Out(u + h e_j) − Out(u − h e_j)) / 2h,
   the check on ``jax.jacfwd``; use a float64 evaluator.
-* ``monte_carlo`` — N samples u ~ N(U, diag σ²) run through the evaluator, the
-  same samples for every design (common random numbers) → mean, std and the
-  fraction of samples that meet every constraint (|X_d| ≤ 30 mm, |R_d| ≤ 5°,
-  Z_h ≥ 200 mm, N_s = 240).
+* ``Estimate`` — the sample (or quadrature) statistics of every output on a common set
+  of parameter vectors: mean, std, the standing fraction (N_s = n_output_steps), the
+  feasible fraction (|X_d| ≤ 30 mm, |R_d| ≤ 5°, Z_h ≥ 200 mm, standing) and its exact
+  (Clopper–Pearson) lower bound.  ``monte_carlo`` (pseudo-random samples, in chunks),
+  ``sample_estimate`` (given floors, e.g. ``qmc_floors``) and ``sigma_point_estimate``
+  (quadrature points) all return one; ``estimate_from`` computes it from outcomes.
 
 The uncertain parameters are the evaluator's ``params`` (default friction and
 restitution); add one with ``make_evaluator(params=FLOOR + (p,))`` and every
-function here works unchanged (README "Uncertain parameters").
+function here works unchanged (docs/robust.md "Uncertain parameters beyond the floor").
 
-Outputs: Y_d, X_d, Z_h in mm, R_d in deg; Jacobians in output unit per
-parameter unit.  A design whose nominal rollout falls (N_s < 240) has no
-meaningful derivative: its FOSM σ is +inf.
+Outputs (``outcome.OUTPUTS``, units ``outcome.UNITS``): Y_d, X_d, Z_h in mm, R_d in deg;
+Jacobians in output unit per parameter unit.  A design whose nominal rollout falls
+(N_s below the evaluator's ``n_output_steps``) has no meaningful derivative: its FOSM σ
+is +inf.
 """
 
 from __future__ import annotations
@@ -33,10 +36,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_gait import objective as obj
-from mjx_gait.evaluator import Evaluator, check_designs, make_evaluator
+from mjx_gait.engine import Evaluator
+from mjx_gait.evaluator import check_designs, make_evaluator
+from mjx_gait.outcome import OUTPUTS, UNITS  # noqa: F401  (UNITS re-exported)
 
-OUTPUTS = ("y_d", "x_d", "r_d", "z_h")  #: the outputs whose spread is estimated
-UNITS = {"y_d": "mm", "x_d": "mm", "r_d": "deg", "z_h": "mm"}
 DEFAULT_SIGMA_FRACTION = 0.1  #: σ_u default = 10 % of the nominal (0.01 for the floor)
 
 
@@ -60,18 +63,6 @@ class FOSM(NamedTuple):
     sigma: np.ndarray  # (n,) σ_u
 
 
-class MonteCarlo(NamedTuple):
-    """``monte_carlo`` result for B designs and N samples."""
-
-    mean: Outputs  # (B,) each: sample mean over all N samples
-    std: Outputs  # (B,) each: sample standard deviation (ddof = 1)
-    feasible_fraction: np.ndarray  # (B,) share of samples meeting every constraint
-    survived_fraction: np.ndarray  # (B,) share of samples with N_s = 240
-    samples: np.ndarray  # (N, n) the parameter samples (common to every design)
-    values: Outputs  # (B, N) each: the raw outputs
-    n_s: np.ndarray  # (B, N)
-
-
 @functools.lru_cache(maxsize=4)
 def default_evaluator(dtype: str = "float32") -> Evaluator:
     """The bundled robot's evaluator (cached per dtype): float32 for FOSM and Monte
@@ -79,7 +70,11 @@ def default_evaluator(dtype: str = "float32") -> Evaluator:
     return make_evaluator(dtype=jnp.dtype(dtype))
 
 
-def _vector(v, n: int, what: str, positive: bool = False) -> np.ndarray:
+def parameter_vector(v, n: int, what: str, *, at_least=None, above=None) -> np.ndarray:
+    """``v`` as (n,) finite numbers, one per uncertain parameter (a single number is
+    repeated n times), optionally each >= ``at_least`` or > ``above``; a one-line
+    ``ValueError`` otherwise.  The one check of mean and σ vectors (``fosm``, the
+    estimators, ``study``'s sweeps)."""
     try:
         a = np.asarray(v, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -90,19 +85,25 @@ def _vector(v, n: int, what: str, positive: bool = False) -> np.ndarray:
         raise ValueError(f"{what} must have {n} entries (one per parameter), got {a.size}")
     if not np.all(np.isfinite(a)):
         raise ValueError(f"{what} must be finite, got {a.tolist()}")
-    if positive and np.any(a < 0):
-        raise ValueError(f"{what} must be >= 0, got {a.tolist()}")
+    if at_least is not None and np.any(a < at_least):
+        raise ValueError(f"{what} must be >= {at_least:g}, got {a.tolist()}")
+    if above is not None and np.any(a <= above):
+        raise ValueError(f"{what} must be > {above:g}, got {a.tolist()}")
     return a
 
 
-def _mean_sigma(ev: Evaluator, mean, sigma):
+def mean_and_sigma(ev: Evaluator, mean=None, sigma=None) -> tuple[np.ndarray, np.ndarray]:
+    """The mean parameters U (default ``ev.nominal``; each checked by its ``Parameter``)
+    and their σ (default ``DEFAULT_SIGMA_FRACTION`` of |U|; >= 0), both (n_params,) in
+    parameter units."""
     n = ev.n_params
-    u = ev.nominal if mean is None else _vector(mean, n, "mean")
+    u = ev.nominal if mean is None else parameter_vector(mean, n, "mean")
     for i, p in enumerate(ev.params):
         if p.check is not None:
             p.check(u[i])
-    s = DEFAULT_SIGMA_FRACTION * np.abs(u) if sigma is None else _vector(sigma, n, "sigma", True)
-    return u, s
+    if sigma is None:
+        return u, DEFAULT_SIGMA_FRACTION * np.abs(u)
+    return u, parameter_vector(sigma, n, "sigma", at_least=0)
 
 
 def _stack_outputs(out):
@@ -208,7 +209,7 @@ def fosm(
     """
     ev = evaluator or default_evaluator()
     _require_jax(ev, "fosm")
-    u, s = _mean_sigma(ev, mean, sigma)
+    u, s = mean_and_sigma(ev, mean, sigma)
     out, jac = values_and_jacobians(designs, u, evaluator=ev, layout=layout)
     return fosm_from(out, jac, u, s, ev.n_output_steps)
 
@@ -258,8 +259,8 @@ def finite_difference(
     steps), which dominates the small restitution derivatives below 1e-5.
     """
     ev = evaluator or default_evaluator("float64")
-    d = check_designs(designs, fixed_zero=ev.model is not None)
-    u, _ = _mean_sigma(ev, mean, 0.0)
+    d = check_designs(designs, fixed_zero=False)  # the evaluator checks Eq. 22
+    u, _ = mean_and_sigma(ev, mean, 0.0)
     n = ev.n_params
     h = np.asarray(step, dtype=float).reshape(-1)
     if h.size == 1:
@@ -277,135 +278,119 @@ def finite_difference(
     return Outputs(*jac)
 
 
-MAX_REDRAWS = 100  #: rounds of redrawing invalid samples before ``sample_parameters`` gives up
+# ------------------------------------------------------------------ parameter draws
+
+MAX_REDRAWS = 100  #: rounds of redrawing invalid parameter vectors before a draw gives up
 
 
-def sample_parameters(n: int, mean, sigma, seed: int = 0, params=None) -> np.ndarray:
-    """N samples u ~ N(mean, diag σ²), (N, n), from ``seed`` (numpy PCG64).
-
-    Samples that the model cannot take (friction ≤ 0, restitution outside
-    (0, 1)) are redrawn, up to ``MAX_REDRAWS`` rounds, so the distribution is the
-    normal truncated to the valid range; with the paper's 0.1 ± 0.01 that never
-    happens (10 σ away).
-    """
+def _count(n, what: str) -> int:
     if int(n) != n or n < 1:
-        raise ValueError(f"samples must be a whole number >= 1, got {n}")
-    mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
-    rng = np.random.default_rng(seed)
-    u = mean + sigma * rng.standard_normal((int(n), mean.size))
-    checked = [(i, p) for i, p in enumerate(params or ()) if p.check is not None]
-
-    def invalid(u):
-        bad = np.zeros(len(u), bool)
-        for i, p in checked:
-            bad |= ~_valid(p, u[:, i])
-        return bad
-
-    bad = invalid(u)
-    for _ in range(MAX_REDRAWS):
-        if not bad.any():
-            break
-        u[bad] = mean + sigma * rng.standard_normal((int(bad.sum()), mean.size))
-        bad = invalid(u)  # the last redraw is checked too
-    if bad.any():
-        names = ", ".join(p.name for _, p in checked)
-        raise ValueError(
-            f"{int(bad.sum())} of {len(u)} samples still outside the valid range of ({names}) "
-            f"after {MAX_REDRAWS} redraws: sigma {sigma.tolist()} is too wide for mean "
-            f"{mean.tolist()} (parameter units)"
-        )
-    return u
+        raise ValueError(f"{what} must be a whole number >= 1, got {n}")
+    return int(n)
 
 
-def _valid(p, values) -> np.ndarray:
-    ok = np.ones(len(values), bool)
-    for i, v in enumerate(values):
-        try:
-            p.check(v)
-        except ValueError:
-            ok[i] = False
+def _valid_rows(params, u: np.ndarray) -> np.ndarray:
+    """(N,) bool: every ``Parameter`` with a check accepts its column of ``u`` (N, n)."""
+    ok = np.ones(len(u), bool)
+    for i, p in enumerate(params or ()):
+        if p.check is None:
+            continue
+        for r in np.flatnonzero(ok):
+            try:
+                p.check(u[r, i])
+            except ValueError:
+                ok[r] = False
     return ok
 
 
-def monte_carlo(
-    designs,
-    n: int = 256,
-    mean=None,
-    sigma=None,
-    seed: int = 0,
-    *,
-    evaluator: Evaluator | None = None,
-    chunk: int = 256,
-) -> MonteCarlo:
-    """Monte Carlo spread of every output: ``n`` common samples for all designs.
+def _draw_valid(draw, n: int, mean, sigma, params, what: str) -> np.ndarray:
+    """The one redraw: ``n`` rows of ``draw(m)`` ((m, n_params) candidates a call) that
+    ``params`` accept, in the order drawn; the missing rows are drawn again, up to
+    ``MAX_REDRAWS`` times, so the distribution is the one drawn truncated to the valid
+    range.  A one-line ``ValueError`` when rows are still missing after that."""
+    out = draw(n)
+    out = out[_valid_rows(params, out)]
+    for _ in range(MAX_REDRAWS):
+        if len(out) == n:
+            break
+        u = draw(n - len(out))
+        out = np.concatenate([out, u[_valid_rows(params, u)]])  # the last redraw is checked too
+    if len(out) < n:
+        names = ", ".join(p.name for p in params or () if p.check is not None)
+        raise ValueError(
+            f"{n - len(out)} of {n} {what} still outside the valid range of ({names}) "
+            f"after {MAX_REDRAWS} redraws: sigma {np.asarray(sigma).tolist()} is too wide for "
+            f"mean {np.asarray(mean).tolist()} (parameter units)"
+        )
+    return out
 
-    Args:
-      designs: (B, 4, 5) [deg].
-      n: number of samples N.
-      mean, sigma: as in ``fosm``.
-      seed: seed of the parameter samples.
-      evaluator: default the bundled robot in float32; ``make_evaluator(engine="c")``
-        (C MuJoCo, values only) works too.
-      chunk: rollouts per evaluator call (bounds memory; one compile per size).
 
-    Returns:
-      ``MonteCarlo``: mean, std (ddof 1), feasible and survived fractions.
+def sample_parameters(n: int, mean, sigma, seed: int = 0, params=None) -> np.ndarray:
+    """N pseudo-random samples u ~ N(mean, diag σ²), (N, n_params), from ``seed`` (numpy
+    PCG64).
+
+    Samples that ``params`` refuse (friction ≤ 0, restitution outside (0, 1)) are redrawn
+    (``_draw_valid``), so the distribution is the normal truncated to the valid range; with
+    the paper's 0.1 ± 0.01 that never happens (10 σ away).
     """
-    ev = evaluator or default_evaluator()
-    d = check_designs(designs, fixed_zero=ev.model is not None)
-    u, s = _mean_sigma(ev, mean, sigma)
-    samples = sample_parameters(n, u, s, seed, ev.params)
-    per = min(max(1, int(chunk) // d.shape[0]), len(samples))
-    parts = []
-    for i in range(0, len(samples), per):
-        block = samples[i : i + per]
-        if len(block) < per and ev.gives_jacobians:
-            # same shape every call (one compile): pad with the first sample
-            block = np.concatenate([block, np.repeat(block[:1], per - len(block), 0)])
-        parts.append(jax.tree_util.tree_map(np.asarray, ev(d, block[None])))
-    out = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=1)[:, : len(samples)], *parts)
-    ok = np.asarray(obj.feasible(out, ev.n_output_steps))
-    vals = Outputs(*(np.asarray(getattr(out, k), dtype=float) for k in OUTPUTS))
-    ddof = 1 if len(samples) > 1 else 0
-    return MonteCarlo(
-        mean=Outputs(*(v.mean(axis=1) for v in vals)),
-        std=Outputs(*(v.std(axis=1, ddof=ddof) for v in vals)),
-        feasible_fraction=ok.mean(axis=1),
-        survived_fraction=(np.asarray(out.n_s) == ev.n_output_steps).mean(axis=1),
-        samples=samples,
-        values=vals,
-        n_s=np.asarray(out.n_s),
-    )
+    n = _count(n, "samples")
+    mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
+    rng = np.random.default_rng(seed)
+    return _draw_valid(lambda m: mean + sigma * rng.standard_normal((m, mean.size)), n, mean,
+                       sigma, params, "samples")  # fmt: skip
 
 
-# ------------------------------------------------------------------ sampled and sigma-point
+def qmc_floors(n: int, mean, sigma, seed: int = 0, params=None) -> np.ndarray:
+    """``n`` quasi-random floors u ~ N(mean, diag σ²), (n, n_params): a scrambled Sobol
+    sequence (``scipy.stats.qmc``, seeded by ``seed``) through the normal quantile.
+
+    Floors that ``params`` refuse are replaced by the next points of the same sequence
+    (``_draw_valid``), so the distribution is the normal truncated to the valid range
+    (never needed at the paper's 0.1 ± 0.01, 10 σ from a bound).  A power of two keeps the
+    Sobol balance properties.
+    """
+    from scipy.stats import norm, qmc
+
+    n = _count(n, "floors")
+    mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
+    gen = qmc.Sobol(d=mean.size, scramble=True, seed=np.random.default_rng(seed))
+
+    def draw(m):
+        return mean + sigma * norm.ppf(np.clip(gen.random(m), 1e-12, 1 - 1e-12))
+
+    return _draw_valid(draw, n, mean, sigma, params, "floors")
+
+
+# ------------------------------------------------------------------ the estimates
 #
-# The estimators of the robust stage (issue 16; docs/robust.md "Estimators"): every design
-# runs on the same set of P floors in ONE evaluator call (B × P rollouts), and the
-# statistics are the sample moments of each output, the standing fraction and the
-# feasible fraction with a one-sided lower confidence bound.  Unlike FOSM (Eq. 36), they
-# see a V-shaped response (zero slope at the nominal floor) and falls.
+# Every design runs on the same set of P parameter vectors (common random numbers), and
+# the statistics are the sample (or quadrature-weighted) moments of each output, the
+# standing fraction and the feasible fraction with a one-sided lower confidence bound
+# (docs/robust.md "Estimators: samples, sigma points and FOSM").  Unlike FOSM (Eq. 36),
+# they see a V-shaped response (zero slope at the nominal floor) and falls.
 
 CONFIDENCE = 0.95  #: one-sided confidence of the feasible fraction's lower bound
 
 
 class Estimate(NamedTuple):
-    """A sampled (or sigma-point) estimate for B designs on P common floors.
+    """A sampled (or sigma-point) estimate for B designs on P common parameter vectors.
 
     Fields:
       mean, std: (B,) each output's weighted mean and standard deviation over the P
-        floors (fallen and infeasible floors count; sample std with ddof = 1).
-      standing_fraction: (B,) weighted share of floors with N_s = 240.
-      feasible_fraction: (B,) weighted share of floors meeting every constraint
-        (|X_d| ≤ 30 mm, |R_d| ≤ 5°, Z_h ≥ 200 mm, N_s = 240).
-      feasible_lower: (B,) one-sided Wilson lower bound of the feasible probability at
-        ``confidence`` (sample); for sigma points, which are not a random sample, the
-        weighted fraction itself.
-      n: P, floors per design.
-      points: (P, n_params) the floors (common to every design).
-      weights: (P,) the floors' weights (1/P for samples).
-      values: (B, P) each output on every floor; n_s: (B, P).
-      method: "sample", "sigma-ut" or "sigma-gh".
+        points (fallen and infeasible points count; sample std with ddof = 1).
+      standing_fraction: (B,) weighted share of points with N_s = n_output_steps (no fall).
+      feasible_fraction: (B,) weighted share of points meeting every constraint
+        (|X_d| ≤ 30 mm, |R_d| ≤ 5°, Z_h ≥ 200 mm, standing).
+      feasible_lower: (B,) one-sided exact (Clopper–Pearson, ``exact_lower``) lower bound
+        of the feasible probability at ``confidence`` (a sample); for sigma points, which
+        are not a random sample, the weighted fraction itself.
+      n: P, points per design.
+      points: (P, n_params) the parameter vectors (floors, samples; common to every design).
+      weights: (P,) their weights (1/P for a sample).
+      values: (B, P) each output at every point; n_s: (B, P).
+      method: "monte-carlo" (``monte_carlo``), "sample" (``sample_estimate``),
+        "sigma-ut" or "sigma-gh" (``sigma_point_estimate``), or what the caller of
+        ``estimate_from`` named it.
     """
 
     mean: Outputs
@@ -446,57 +431,6 @@ def exact_interval(k, n, level: float = 0.95):
     return exact_lower(k, n, tail), 1.0 - exact_lower(n - k, n, tail)
 
 
-def wilson_lower(k, n, confidence: float = CONFIDENCE):
-    """One-sided Wilson score lower bound of a binomial proportion: k successes of n
-    trials (arrays broadcast), at ``confidence`` (the two-sided Wilson interval at
-    level 2·confidence − 1 has the same lower end)."""
-    from scipy.stats import norm
-
-    if not 0.5 <= confidence < 1:
-        raise ValueError(f"confidence must be in [0.5, 1), got {confidence}")
-    k, n = np.asarray(k, float), np.asarray(n, float)
-    if np.any(n < 1) or np.any(k < 0) or np.any(k > n):
-        raise ValueError("wilson_lower needs 0 <= k <= n and n >= 1")
-    z = norm.ppf(confidence)
-    p = k / n
-    centre = p + z * z / (2 * n)
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
-    return np.clip((centre - half) / (1 + z * z / n), 0.0, 1.0)
-
-
-def qmc_floors(n: int, mean, sigma, seed: int = 0, params=None) -> np.ndarray:
-    """``n`` quasi-random floors u ~ N(mean, diag σ²), (n, n_params): a scrambled Sobol
-    sequence (``scipy.stats.qmc``, seeded by ``seed``) through the normal quantile.
-
-    Floors outside the valid range of ``params`` (friction ≤ 0, restitution outside
-    (0, 1)) are replaced by the next points of the same sequence, so the distribution is
-    the normal truncated to the valid range (never needed at the paper's 0.1 ± 0.01,
-    10 σ from a bound).  A power of two keeps the Sobol balance properties.
-    """
-    from scipy.stats import norm, qmc
-
-    if int(n) != n or n < 1:
-        raise ValueError(f"floors must be a whole number >= 1, got {n}")
-    mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
-    gen = qmc.Sobol(d=mean.size, scramble=True, seed=np.random.default_rng(seed))
-    checked = [(i, p) for i, p in enumerate(params or ()) if p.check is not None]
-    out = np.empty((0, mean.size))
-    for _ in range(MAX_REDRAWS):
-        m = int(n) - len(out)
-        draw = gen.random(max(m, 1))[:m]
-        u = mean + sigma * norm.ppf(np.clip(draw, 1e-12, 1 - 1e-12))
-        ok = np.ones(len(u), bool)
-        for i, p in checked:
-            ok &= _valid(p, u[:, i])
-        out = np.concatenate([out, u[ok]])
-        if len(out) == n:
-            return out
-    raise ValueError(
-        f"qmc_floors: too few valid floors after {MAX_REDRAWS} rounds: sigma {sigma.tolist()} "
-        f"is too wide for mean {mean.tolist()} (parameter units)"
-    )
-
-
 def sigma_points(mean, sigma, rule: str = "ut") -> tuple[np.ndarray, np.ndarray]:
     """Deterministic floors and weights that integrate N(mean, diag σ²) exactly up to
     degree 3 (``"ut"``: the unscented transform, 2n + 1 points at mean ± √(n + κ) σ_j e_j
@@ -522,13 +456,14 @@ def sigma_points(mean, sigma, rule: str = "ut") -> tuple[np.ndarray, np.ndarray]
     raise ValueError(f"rule must be 'ut' or 'gh', got {rule!r}")
 
 
-def estimate_from(out, points, weights=None, n_steps: int = 240, *,
-                  confidence: float = CONFIDENCE, method: str = "sample") -> Estimate:  # fmt: skip
+def estimate_from(out, points, weights, n_steps: int, *, confidence: float = CONFIDENCE,
+                  method: str = "sample") -> Estimate:  # fmt: skip
     """The statistics of ``Estimate`` from outcomes with (B, P) leaves on ``points``.
 
-    ``weights`` None: a random (or quasi-random) sample, equal weights, ddof-1 std and a
-    Wilson lower bound; otherwise quadrature weights (sigma points): weighted moments
-    and the weighted feasible fraction as its own "bound"."""
+    ``weights`` None: a random (or quasi-random) sample, equal weights, ddof-1 std and the
+    exact lower bound at ``confidence``; otherwise quadrature weights (sigma points):
+    weighted moments and the weighted feasible fraction as its own "bound".  ``n_steps``:
+    the evaluator's ``n_output_steps`` (a point stands when N_s equals it)."""
     pts = np.asarray(points, float)
     vals = Outputs(*(np.asarray(getattr(out, k), dtype=float) for k in OUTPUTS))
     b, p = vals.y_d.shape
@@ -541,7 +476,7 @@ def estimate_from(out, points, weights=None, n_steps: int = 240, *,
         mean = Outputs(*(v.mean(axis=1) for v in vals))
         std = Outputs(*(v.std(axis=1, ddof=ddof) for v in vals))
         frac = ok.mean(axis=1)
-        lower = wilson_lower(ok.sum(axis=1), p, confidence)
+        lower = exact_lower(ok.sum(axis=1), p, confidence)
     else:
         w = np.asarray(weights, float)
         mean = Outputs(*(v @ w for v in vals))
@@ -556,18 +491,72 @@ def estimate_from(out, points, weights=None, n_steps: int = 240, *,
     )  # fmt: skip
 
 
+def _outcomes_on(ev: Evaluator, d: np.ndarray, pts: np.ndarray, chunk: int | None):
+    """Outcomes (B, P) (numpy) of designs ``d`` on the common ``pts`` (P, n_params): one
+    evaluator call, or with ``chunk`` calls of at most ``chunk`` rollouts each."""
+    if chunk is None:
+        return jax.tree_util.tree_map(np.asarray, ev(d, pts[None]))
+    per = min(max(1, _count(chunk, "chunk") // d.shape[0]), len(pts))
+    parts = []
+    for i in range(0, len(pts), per):
+        block = pts[i : i + per]
+        if len(block) < per and ev.gives_jacobians:
+            # MJX compiles a program per shape: pad the last block with its first point
+            block = np.concatenate([block, np.repeat(block[:1], per - len(block), 0)])
+        parts.append(jax.tree_util.tree_map(np.asarray, ev(d, block[None])))
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs, axis=1)[:, : len(pts)], *parts)
+
+
 def sample_estimate(designs, floors, *, evaluator: Evaluator | None = None,
-                    confidence: float = CONFIDENCE) -> Estimate:  # fmt: skip
-    """Every design on every one of the common ``floors`` (P, n_params) in one evaluator
-    call (B × P rollouts) → ``Estimate`` (sample moments, Wilson bound).  Draw the floors
-    with ``qmc_floors`` (or ``sample_parameters``); any number of parameters works."""
+                    confidence: float = CONFIDENCE, chunk: int | None = None,
+                    method: str = "sample") -> Estimate:  # fmt: skip
+    """Every design on every one of the common ``floors`` (P, n_params) → ``Estimate``
+    (sample moments, exact lower bound at ``confidence``).  One evaluator call (B × P
+    rollouts), or with ``chunk`` calls of at most ``chunk`` rollouts (bounds memory).  Draw
+    the floors with ``qmc_floors`` (or ``sample_parameters``); any number of parameters
+    works."""
     ev = evaluator or default_evaluator()
     pts = np.asarray(floors, float)
-    if pts.ndim != 2 or pts.shape[1] != ev.n_params:
-        raise ValueError(f"floors must be (P, {ev.n_params}), got shape {pts.shape}")
-    out = ev(designs, pts[None])
-    out = jax.tree_util.tree_map(np.asarray, out)
-    return estimate_from(out, pts, None, ev.n_output_steps, confidence=confidence)
+    if pts.ndim != 2 or pts.shape[1] != ev.n_params or len(pts) == 0:
+        raise ValueError(f"floors must be (P, {ev.n_params}) with P >= 1, got shape {pts.shape}")
+    d = check_designs(designs, fixed_zero=False)  # the evaluator checks Eq. 22
+    out = _outcomes_on(ev, d, pts, chunk)
+    return estimate_from(out, pts, None, ev.n_output_steps, confidence=confidence, method=method)
+
+
+def monte_carlo(
+    designs,
+    n: int = 256,
+    mean=None,
+    sigma=None,
+    seed: int = 0,
+    *,
+    evaluator: Evaluator | None = None,
+    chunk: int = 256,
+    confidence: float = CONFIDENCE,
+) -> Estimate:
+    """Monte Carlo spread of every output: ``n`` pseudo-random samples
+    u ~ N(mean, diag σ²) (``sample_parameters``), common to all designs.
+
+    Args:
+      designs: (B, 4, 5) [deg].
+      n: number of samples N.
+      mean, sigma: as in ``fosm`` (default the evaluator's nominal and 10 % of it).
+      seed: seed of the parameter samples.
+      evaluator: default the bundled robot in float32; ``make_evaluator(engine="c")``
+        (C MuJoCo, values only) works too.
+      chunk: rollouts per evaluator call (bounds memory; one compile per size).
+      confidence: of the feasible fraction's exact lower bound.
+
+    Returns:
+      ``Estimate`` (method "monte-carlo"): mean, std (ddof 1), standing and feasible
+      fractions, the bound, the samples as ``points`` (N, n_params) and the raw values.
+    """
+    ev = evaluator or default_evaluator()
+    u, s = mean_and_sigma(ev, mean, sigma)
+    samples = sample_parameters(n, u, s, seed, ev.params)
+    return sample_estimate(designs, samples, evaluator=ev, confidence=confidence, chunk=chunk,
+                           method="monte-carlo")  # fmt: skip
 
 
 def sigma_point_estimate(designs, mean=None, sigma=None, rule: str = "ut", *,
@@ -575,7 +564,7 @@ def sigma_point_estimate(designs, mean=None, sigma=None, rule: str = "ut", *,
     """``sigma_points`` of N(mean, diag σ²) (defaults as ``fosm``) for every design in
     one evaluator call → ``Estimate`` with quadrature-weighted moments."""
     ev = evaluator or default_evaluator()
-    u, s = _mean_sigma(ev, mean, sigma)
+    u, s = mean_and_sigma(ev, mean, sigma)
     pts, w = sigma_points(u, s, rule)
     out = jax.tree_util.tree_map(np.asarray, ev(designs, pts[None]))
     return estimate_from(out, pts, w, ev.n_output_steps, method=f"sigma-{rule}")

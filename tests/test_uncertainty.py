@@ -66,10 +66,60 @@ def test_monte_carlo_uses_common_samples_and_seed(toy):
     a = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=5, evaluator=toy)
     b = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=5, evaluator=toy)
     c = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=6, evaluator=toy)
-    np.testing.assert_array_equal(a.samples, b.samples)
-    assert not np.array_equal(a.samples, c.samples)
+    np.testing.assert_array_equal(a.points, b.points)
+    assert not np.array_equal(a.points, c.points)
     # same samples for both designs: the difference is the design term only (20 mm)
     np.testing.assert_allclose(a.values.y_d[1] - a.values.y_d[0], 20.0, rtol=1e-12)
+
+
+@pytest.mark.x64
+def test_monte_carlo_is_an_estimate_with_the_exact_bound(toy):
+    """One estimator family: ``monte_carlo`` gives the ``Estimate`` that ``sample_estimate``
+    gives on its samples, with the standing fraction and the exact (Clopper–Pearson) bound."""
+    d = np.stack([np.zeros((4, 5)), np.ones((4, 5))])
+    mc = unc.monte_carlo(d, 16, (0.1, 0.2), (0.01, 0.01), seed=5, evaluator=toy, chunk=6)
+    assert isinstance(mc, unc.Estimate) and mc.method == "monte-carlo" and mc.n == 16
+    np.testing.assert_array_equal(mc.points, unc.sample_parameters(16, (0.1, 0.2), (0.01, 0.01), 5))
+    same = unc.sample_estimate(d, mc.points, evaluator=toy)  # one call, not 6 chunks
+    for k in unc.OUTPUTS:
+        np.testing.assert_allclose(getattr(mc.values, k), getattr(same.values, k), rtol=1e-12)
+        np.testing.assert_allclose(getattr(mc.std, k), getattr(same.std, k), rtol=1e-12)
+    np.testing.assert_array_equal(mc.standing_fraction, [1.0, 1.0])
+    np.testing.assert_array_equal(mc.feasible_fraction, [1.0, 1.0])
+    # all 16 feasible: 0.05^(1/16) = 0.829 at 95 % (Wilson's bound said 0.855)
+    np.testing.assert_allclose(mc.feasible_lower, 0.05 ** (1 / 16), rtol=1e-12)
+    assert not hasattr(unc, "MonteCarlo") and not hasattr(mc, "survived_fraction")
+
+
+def test_estimates_take_the_horizon_from_the_evaluator():
+    """A 30-step evaluator's standing rollouts (N_s = 30) stand: no 240-step default."""
+
+    def short(design, u):
+        return Outcome(u[0], 0.0 * u[0], 0.0 * u[0], 210.0 + 0.0 * u[0], jnp.array(30, jnp.int32))
+
+    ev = mg.Evaluator.from_rollout(short, params=TOY_PARAMS, n_output_steps=30)
+    est = unc.monte_carlo(np.zeros((1, 4, 5)), 4, (0.1, 0.2), (0.01, 0.01), evaluator=ev)
+    assert est.standing_fraction[0] == 1.0 and est.feasible_fraction[0] == 1.0
+    with pytest.raises(TypeError):  # the horizon is required, never assumed
+        unc.estimate_from(ev(np.zeros((1, 4, 5)), est.points[None]), est.points, None)
+
+
+def test_samples_and_qmc_floors_share_one_redraw(monkeypatch):
+    """Both draws redraw what the parameters refuse the same way, and give up with the
+    same one-line message after ``MAX_REDRAWS`` redraws."""
+
+    def never(v):
+        raise ValueError("x is never valid")
+
+    u = unc.qmc_floors(64, [0.05, 0.5], [0.05, 0.3], seed=0, params=FLOOR)  # 16 % redrawn
+    assert u.shape == (64, 2) and np.all(u[:, 0] > 0) and np.all((u[:, 1] > 0) & (u[:, 1] < 1))
+    p = Parameter("x", "1", 0.5, apply=None, check=never)
+    monkeypatch.setattr(unc, "MAX_REDRAWS", 3)
+    for draw, what in ((unc.sample_parameters, "samples"), (unc.qmc_floors, "floors")):
+        with pytest.raises(ValueError) as exc:
+            draw(4, [0.5], [0.1], params=(p,))
+        assert str(exc.value).startswith(f"4 of 4 {what} still outside the valid range of (x) "
+                                         "after 3 redraws")  # fmt: skip
 
 
 def test_samples_outside_valid_range_are_redrawn():
