@@ -1,11 +1,14 @@
 """The paper's figures (Figs. 5–17) from designs and results documents.
 
-Every ``*_figure`` function takes plain data (designs as (4, 5) arrays [deg],
-results dicts as written by ``python -m mjx_gait.sa`` / ``.robust``) and returns
+Every function here draws from data and simulates nothing (``mjx_gait.study`` computes
+what needs an evaluator: centre-of-mass trajectories, sweeps).  Every ``*_figure``
+function takes plain data (designs as (4, 5) arrays [deg], results dicts as written by
+``python -m mjx_gait.sa`` / ``.robust``, ``study`` grids and sweep documents) and returns
 a ``matplotlib.figure.Figure``.  They use matplotlib's object API, never
 ``pyplot``, so they need no GUI and never touch the user's backend; in a
-notebook a returned figure is shown inline.  ``write_figures(doc, out_dir)``
-writes all figures of a results document as PNGs, each atomically:
+notebook a returned figure is shown inline.  ``write_figures(doc, out_dir, com=)``
+writes all figures of a results document as PNGs, each atomically (``study.write_figures``
+simulates Fig. 5's trajectories first):
 
 ===================  =======================================================
 file                 content
@@ -25,8 +28,9 @@ fosm_vs_mc.png       σ of every output by FOSM and by Monte Carlo
 An SA results file gives Figs. 5–9; a robust one all of them (Figs. 10–17
 and ``fosm_vs_mc.png`` need the robust stage and its validation).
 
-``write_sweep_figures(designs, out_dir, mean, sigma)`` simulates named designs
-on one-parameter sweeps over mean ± 3σ and writes (each atomically):
+``write_sweep_figures(sweeps, out_dir)`` draws a sweeps document (``study.parameter_sweeps``:
+named designs on one-parameter sweeps over mean ± 3σ; ``study.write_sweep_figures``
+simulates and calls it) and writes (each atomically):
 
 =======================  ===================================================
 file                     content
@@ -35,10 +39,10 @@ sweep_friction.png       Y_d, X_d, R_d against friction over μ ± 3σ, with
                          FOSM's tangent line and its ±3σ band drawn over the
                          samples: where the linear estimate fails
 sweep_restitution.png    ... against restitution
-sweeps.json              the data of both (``parameter_sweep``)
+sweeps.json              the data of both (``study.parameter_sweep``)
 =======================  ===================================================
 
-(one ``sweep_<parameter>.png`` per uncertain parameter of the evaluator).
+(one ``sweep_<parameter>.png`` per swept parameter).
 """
 
 from __future__ import annotations
@@ -50,10 +54,9 @@ from collections.abc import Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
-from mjx_gait import gait
+from mjx_gait import gait, results
+from mjx_gait.outcome import LABELS, OUTPUTS, UNITS
 
-UNITS = {"y_d": "mm", "x_d": "mm", "r_d": "deg", "z_h": "mm"}
-LABELS = {"y_d": "Y_d", "x_d": "X_d", "r_d": "R_d", "z_h": "Z_h"}
 DPI = 110
 
 #: file name of every figure ``write_figures`` may write, in order
@@ -74,7 +77,9 @@ def _figure(width=6.4, height=4.2, **kw) -> Figure:
     return Figure(figsize=(width, height), layout="constrained", **kw)
 
 
-def _designs(designs) -> dict:
+def named_designs(designs) -> dict:
+    """Designs by name for a figure's legend: a mapping as it is, one (4, 5) design as
+    ``design``, a batch (B, 4, 5) as ``design 0``, ``design 1``, ..."""
     if isinstance(designs, Mapping):
         return {str(k): np.asarray(v, float) for k, v in designs.items()}
     d = np.asarray(designs, float)
@@ -86,25 +91,9 @@ def _designs(designs) -> dict:
 # ------------------------------------------------------------------ Fig. 5
 
 
-def com_trajectories(designs, env=(0.1, 0.1), *, evaluator=None, model=None) -> np.ndarray:
-    """Centre-of-mass trajectories (N, 240, 3) [mm] of designs (N, 4, 5) on one floor,
-    by the MJX evaluator with ``trajectory=True`` (the same rollout as the numbers).
-
-    ``evaluator``: an ``Evaluator`` built with ``trajectory=True`` (reuse it: it is one
-    compile); default: one is built for ``model`` (default the bundled robot).
-    """
-    from mjx_gait.evaluator import make_evaluator
-
-    ev = evaluator if evaluator is not None else make_evaluator(model, trajectory=True)
-    if not ev.trajectory:
-        raise ValueError("com_trajectories needs an evaluator built with trajectory=True")
-    out = ev(np.asarray(designs, float), np.asarray(env, float))
-    return np.asarray(out.com, float)
-
-
 def com_figure(trajectories: Mapping, title: str | None = None) -> Figure:
     """Fig. 5: the centre of mass seen from above, one line per named trajectory
-    ((T, 3) [mm] each, e.g. ``Outcome.com``); X sideways (robot's right), Y forward."""
+    ((T, 3) [mm] each, e.g. ``study.com_trajectories``); X sideways (robot's right), Y forward."""
     fig = _figure(5.2, 5.2)
     ax = fig.add_subplot()
     for name, c in trajectories.items():
@@ -161,7 +150,7 @@ def gait_function_figure(designs, i: int, title: str | None = None) -> Figure:
         raise ValueError(f"gait function index must be 1..4, got {i}")
     fig = _figure()
     ax = fig.add_subplot()
-    _gait_axes(ax, _designs(designs), i)
+    _gait_axes(ax, named_designs(designs), i)
     joints = ("hip and ankle roll", "hip pitch", "knee", "ankle pitch")[i - 1]
     ax.set_title(title or f"A cycle of gait function GF_{i}(t) ({joints})")
     return fig
@@ -171,7 +160,7 @@ def gait_functions_figure(designs, title: str | None = None) -> Figure:
     """All four gait functions of each named design in a 2 × 2 grid."""
     fig = _figure(10, 6.5)
     axes = fig.subplots(2, 2)
-    designs = _designs(designs)
+    designs = named_designs(designs)
     for i, ax in enumerate(axes.ravel(), start=1):
         _gait_axes(ax, designs, i, legend=i == 1)
     fig.suptitle(title or "One cycle of each gait function (Eq. 1) and its key poses")
@@ -184,8 +173,8 @@ def gait_functions_figure(designs, title: str | None = None) -> Figure:
 def history_figure(history: list, output: str = "y_d", k: float = 3.0, title=None) -> Figure:
     """Figs. 10–12: μ ± kσ of ``output`` (y_d, x_d or r_d) at every new best robust
     feasible design of a robust run's history (``results["robust"]["history"]``)."""
-    if output not in UNITS:
-        raise ValueError(f"output must be one of {', '.join(UNITS)}, got {output!r}")
+    if output not in OUTPUTS:
+        raise ValueError(f"output must be one of {', '.join(OUTPUTS)}, got {output!r}")
     it = np.array([r["iteration"] for r in history], float)
     mu = np.array([_nan(r.get(output)) for r in history], float)
     sd = np.array([_nan(r.get(f"sigma_{output}")) for r in history], float)
@@ -227,7 +216,7 @@ def joint_angle_series(design, duration_s: float = gait.DURATION_S, dt_s: float 
 def joints_figure(designs, title: str | None = None) -> Figure:
     """Fig. 17: knee and ankle pitch commands [deg] over the 4.8 s run of each named
     design (right leg solid, left leg dashed; key poses every 0.3 s as dots)."""
-    designs = _designs(designs)
+    designs = named_designs(designs)
     fig = _figure(9, 5.5)
     axes = fig.subplots(2, 1, sharex=True)
     colors = [f"C{i}" for i in range(10)]
@@ -257,7 +246,7 @@ def validation_figure(validation: Mapping, title: str | None = None) -> Figure:
     """σ of Y_d, X_d, R_d, Z_h of each validated design by FOSM and by Monte Carlo
     (bars; ``results["validation"]``); a missing FOSM σ (nominal fall) is marked n/a."""
     names = list(validation["designs"])
-    outputs = list(UNITS)
+    outputs = list(OUTPUTS)
     fig = _figure(10, 3.8)
     axes = fig.subplots(1, len(outputs))
     x = np.arange(len(names))
@@ -289,10 +278,8 @@ def validation_figure(validation: Mapping, title: str | None = None) -> Figure:
 
 def save_figure(fig: Figure, path: str, dpi: int = DPI) -> str:
     """Write ``fig`` as PNG to ``path`` atomically (old file or the whole new one)."""
-    from mjx_gait import results as res
-
     # write_atomic gives the file 0666 & ~umask: a figure to share
-    res.write_atomic(path, lambda f: fig.savefig(f, format="png", dpi=dpi), binary=True)
+    results.write_atomic(path, lambda f: fig.savefig(f, format="png", dpi=dpi), binary=True)
     return path
 
 
@@ -300,27 +287,20 @@ def figures(doc: Mapping, com: Mapping | None = None) -> dict:
     """All figures of a results document: file name → Figure (see module docstring).
 
     ``com``: name → (T, 3) centre-of-mass trajectory [mm] for Fig. 5 (e.g. from
-    ``com_trajectories``); without it Fig. 5 is left out.
+    ``study.com_trajectories``); without it Fig. 5 is left out.
     """
     return {name: make() for name, make in _figure_makers(doc, com).items()}
-
-
-def _floor(doc: Mapping) -> tuple:
-    cfg = doc.get("config", {})
-    if "mean" in cfg:
-        return tuple(float(v) for v in cfg["mean"])
-    return float(cfg.get("friction", 0.1)), float(cfg.get("restitution", 0.1))
 
 
 def compared_designs(doc: Mapping) -> dict:
     """The designs a results document's figures compare: ``start`` and ``best``
     (SA), or ``deterministic`` and ``robust`` (robust run; ``robust`` only when its
-    stage found a feasible design)."""
+    stage found a robust-feasible design: ``results.robust_feasible_best``)."""
     if doc.get("kind") == "robust":
         out = {"deterministic": doc["deterministic"]["best"]["design"]}
-        rob = doc.get("robust")
-        if rob and rob["best"]["feasible"]:
-            out["robust"] = rob["best"]["design"]
+        rob = results.robust_feasible_best(doc)
+        if rob is not None:
+            out["robust"] = rob["design"]
         return {k: np.asarray(v, float) for k, v in out.items()}
     return {
         "start": np.asarray(doc["start"]["design"], float),
@@ -354,44 +334,29 @@ def _figure_makers(doc: Mapping, com: Mapping | None) -> dict:
     return makers
 
 
-def write_figures(
-    doc: Mapping, out_dir: str, *, com: Mapping | None = None, evaluator=None, model=None,
-    com_figure_: bool = True,
-) -> tuple[list, list]:  # fmt: skip
+def write_figures(doc: Mapping, out_dir: str, *, com: Mapping | None = None) -> tuple[list, list]:
     """Write every figure of a results document into ``out_dir`` as PNG (atomically).
 
-    Fig. 5 needs the centre-of-mass trajectories: pass ``com`` (name → (T, 3) mm),
-    or an ``evaluator`` built with ``trajectory=True`` (or a ``model`` to build one
-    for) and they are simulated at the run's nominal floor; ``com_figure_=False``
-    leaves Fig. 5 out.
+    Fig. 5 is drawn from ``com`` (name → (T, 3) centre-of-mass trajectory [mm]) and left
+    out without it; ``study.write_figures`` simulates the trajectories and calls this.
 
     One figure failing does not stop the others.  Returns (paths written,
     one-line error messages).
     """
     os.makedirs(out_dir, exist_ok=True)
-    errors = []
-    if com is None and com_figure_:
-        try:
-            designs = compared_designs(doc)
-            trajs = com_trajectories(
-                np.stack(list(designs.values())), _floor(doc), evaluator=evaluator, model=model
-            )
-            com = dict(zip(designs, trajs, strict=True))
-        except Exception as exc:  # noqa: BLE001 - a figure never stops a run
-            errors.append(f"fig05_com.png: {type(exc).__name__}: {exc}")
-    written = []
+    errors, written = [], []
     for name, make in _figure_makers(doc, com).items():
         try:
             fig = make()
             written.append(save_figure(fig, os.path.join(out_dir, name)))
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:  # noqa: BLE001 - a figure never stops a run
             errors.append(f"{name}: {type(exc).__name__}: {exc}")
     return written, errors
 
 
 # ------------------------------------------------- studies (notebooks 01, 04)
 
-FIELDS = {**{k: f"{LABELS[k]} [{UNITS[k]}]" for k in UNITS}, "n_s": "N_s [0.02 s steps]",
+FIELDS = {**{k: f"{LABELS[k]} [{UNITS[k]}]" for k in OUTPUTS}, "n_s": "N_s [0.02 s steps]",
           "feasible": "feasible (1 = all constraints met)"}  # fmt: skip
 
 
@@ -460,8 +425,8 @@ def sweep_figure(grid, field: str = "y_d", names=None, title: str | None = None)
 
 def samples_figure(runs: Mapping, output: str = "y_d", names=None, title=None) -> Figure:
     """Histograms of Monte Carlo samples of ``output``: ``runs`` maps a label (e.g.
-    "floor only", "floor + servo gain") to a ``uncertainty.MonteCarlo``; one panel
-    per design."""
+    "floor only", "floor + servo gain") to an ``uncertainty.Estimate`` (e.g. of
+    ``monte_carlo``); one panel per design."""
     first = next(iter(runs.values()))
     n_designs = np.asarray(getattr(first.values, output)).shape[0]
     names = list(names) if names is not None else [f"design {i}" for i in range(n_designs)]
@@ -499,173 +464,6 @@ def frames_figure(images, rate: float, n: int = 6, title: str | None = None) -> 
 
 SWEEP_OUTPUTS = ("y_d", "x_d", "r_d")  #: the panels of ``parameter_sweep_figure``
 SWEEPS_JSON = "sweeps.json"  #: the data file of ``write_sweep_figures``
-_ALL_OUTPUTS = ("y_d", "x_d", "r_d", "z_h")
-
-
-def _engine(ev) -> str:
-    return getattr(ev, "engine", "jax")
-
-
-def _sweep_evaluator(evaluator):
-    if evaluator is not None:
-        return evaluator
-    from mjx_gait import uncertainty
-
-    return uncertainty.default_evaluator()  # float32, cached: the one ``fosm`` uses
-
-
-def _param_vector(v, n: int, what: str, positive: bool = False) -> np.ndarray:
-    a = np.asarray(v, float).reshape(-1)
-    if a.size == 1 and n > 1:
-        a = np.repeat(a, n)
-    if a.shape != (n,) or not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
-        need = "> 0" if positive else "finite"
-        raise ValueError(f"{what} must be {n} {need} numbers (one per parameter), got {v!r}")
-    return a
-
-
-def _sweep_values(ev, index: int, u, s, k: float, n: int) -> np.ndarray:
-    """The n points of parameter ``index`` over u ± kσ (checked: cheap, before any rollout)."""
-    if not 0 <= index < ev.n_params:
-        raise ValueError(f"index must be 0..{ev.n_params - 1}, got {index}")
-    if int(n) != n or n < 2:
-        raise ValueError(f"n must be a whole number >= 2, got {n}")
-    n = int(n)
-    if not (math.isfinite(k) and k > 0):
-        raise ValueError(f"k must be > 0, got {k}")
-    x = np.linspace(u[index] - k * s[index], u[index] + k * s[index], n)
-    if n % 2:
-        x[n // 2] = u[index]  # the mean itself is a sample: the tangent's point of contact
-    p = ev.params[index]
-    if p.check is not None:
-        p.check(x)  # one line, e.g. "friction must be finite and > 0, got -0.02"
-    return x
-
-
-def _fosm_at_mean(designs, u, ev):
-    """(Outcome (B,), Jacobian (B, 4, n)) at ``u`` by ``jax.jacfwd``; None off engine "jax"."""
-    if _engine(ev) != "jax":
-        return None
-    import jax
-
-    from mjx_gait import uncertainty
-
-    # one design a call: the program the robust command's validation has compiled already
-    parts = [uncertainty.values_and_jacobians(designs[i : i + 1], u, evaluator=ev)
-             for i in range(len(designs))]  # fmt: skip
-    out = jax.tree_util.tree_map(lambda *a: np.concatenate(a), *[p[0] for p in parts])
-    return out, np.concatenate([p[1] for p in parts])
-
-
-def _sweep(names, d, index, u, s, k, n, ev, lin) -> dict:
-    """One ``parameter_sweep`` document from validated inputs; ``lin`` from ``_fosm_at_mean``."""
-    from mjx_gait import study
-    from mjx_gait.objective import R_LIMIT_DEG as R_LIMIT
-    from mjx_gait.objective import X_LIMIT_MM as X_LIMIT
-    from mjx_gait.objective import Z_MIN_MM as Z_MIN
-    from mjx_gait.results import design_list, finite_json
-
-    x = _sweep_values(ev, index, u, s, k, n)
-    p = ev.params[index]
-    axes = {p.name: x}
-    # study.sweep holds the parameters off its grid at their nominal: one held elsewhere
-    # (a mean other than the nominal) goes on the grid as a one-value axis
-    moved = [i for i in range(ev.n_params) if i != index and u[i] != ev.nominal[i]]
-    if len(moved) > 1:
-        raise ValueError(
-            "a sweep holds at most one other parameter away from its nominal value, got "
-            + ", ".join(ev.params[i].name for i in moved)
-        )
-    axes.update({ev.params[i].name: [u[i]] for i in moved})
-    grid = study.sweep(d, axes, evaluator=ev)  # every design × every point: one call
-    b = d.shape[0]
-    vals = {key: np.asarray(getattr(grid.outcome, key), float).reshape(b, -1) for key in
-            (*_ALL_OUTPUTS, "n_s")}  # fmt: skip
-    ok = np.asarray(grid.feasible, bool).reshape(b, -1)
-    steps = int(ev.n_output_steps)
-    engine = _engine(ev)
-    note = None if lin is not None else (
-        f"engine {engine!r} gives values only: no FOSM line (needs jax.jacfwd, engine 'jax')"
-    )  # fmt: skip
-    rows = {}
-    for i, name in enumerate(names):
-        row = {
-            "design": design_list(d[i]),
-            "outputs": {key: vals[key][i].tolist() for key in _ALL_OUTPUTS},
-            "n_s": vals["n_s"][i].astype(int).tolist(),
-            "feasible": ok[i].tolist(),
-            "fosm": None,
-        }
-        if lin is not None:
-            out, jac = lin
-            n_s0 = int(np.asarray(out.n_s)[i])
-            fallen = n_s0 < steps
-            mu = {key: float(np.asarray(getattr(out, key))[i]) for key in _ALL_OUTPUTS}
-            dj = {key: float(jac[i, j, index]) for j, key in enumerate(_ALL_OUTPUTS)}
-            # σ_FOSM of this parameter alone (Eq. 36 with one term); a fall at the mean: inf
-            sd = {key: math.inf if fallen else abs(dj[key]) * float(s[index]) for key in dj}
-            row["fosm"] = {"mean": mu, "jacobian": dj, "std": sd, "n_s": n_s0,
-                           "fallen": fallen}  # fmt: skip
-        rows[name] = row
-    doc = {
-        "parameter": p.name,
-        "index": int(index),
-        "unit": p.unit,
-        "mean": float(u[index]),
-        "sigma": float(s[index]),
-        "k": float(k),
-        "u0": [float(v) for v in u],
-        "params": [q.name for q in ev.params],
-        "values": x.tolist(),
-        "n_output_steps": steps,
-        "engine": engine,
-        "fosm": lin is not None,
-        "fosm_note": note,
-        "limits": {"x_d": X_LIMIT, "r_d": R_LIMIT, "z_h_min": Z_MIN},
-        "designs": rows,
-    }
-    return finite_json(doc)
-
-
-def parameter_sweep(
-    designs, index: int = 0, mean=(0.1, 0.1), sigma=(0.01, 0.01), k: float = 3.0,
-    n: int = 25, *, evaluator=None,
-) -> dict:  # fmt: skip
-    """Outputs of named designs against one uncertain parameter over mean ± kσ, with
-    FOSM's linear estimate at the mean: the data of ``parameter_sweep_figure``.
-
-    Every design runs on every one of the ``n`` points in one evaluator call
-    (``study.sweep``); the other parameters stay at ``mean``.  The FOSM side (the
-    outcome μ and ∂Out/∂u_index at the mean) comes from
-    ``uncertainty.values_and_jacobians`` (``jax.jacfwd``), so only for an MJX
-    evaluator (engine "jax"); for another engine ``fosm`` is False and
-    ``fosm_note`` says why.
-
-    Args:
-      designs: named designs ``{name: (4, 5)}`` [deg], or (B, 4, 5) / (4, 5).
-      index: which parameter of the evaluator (0 friction, 1 restitution).
-      mean, sigma: the parameters' mean U and σ_u (one value per parameter).
-      k: half-width of the sweep in σ (default ±3σ); ``n`` points (an odd ``n``
-        puts the mean itself on the grid).
-      evaluator: default ``uncertainty.default_evaluator()`` (float32, 4.8 s).
-
-    Returns:
-      A JSON-ready dict (non-finite numbers as None): ``parameter``, ``unit``,
-      ``mean``, ``sigma``, ``k``, ``values`` (n,), ``n_output_steps``, ``engine``,
-      ``fosm``, ``fosm_note``, ``limits`` and per design ``designs[name]``:
-      ``outputs`` (y_d, x_d, r_d, z_h: (n,) each; mm, deg), ``n_s`` (n,),
-      ``feasible`` (n,) bool, and ``fosm``: ``mean`` (μ per output),
-      ``jacobian`` (d out / d parameter, output unit per parameter unit),
-      ``std`` (σ_FOSM = |J| σ of this parameter alone; None where the design
-      falls at the mean), ``n_s`` and ``fallen`` at the mean — or None.
-    """
-    named = _designs(designs)
-    ev = _sweep_evaluator(evaluator)
-    u = _param_vector(mean, ev.n_params, "mean")
-    s = _param_vector(sigma, ev.n_params, "sigma", positive=True)
-    d = np.stack(list(named.values()))
-    _sweep_values(ev, int(index), u, s, float(k), n)  # a bad argument fails before the Jacobian
-    return _sweep(list(named), d, int(index), u, s, float(k), n, ev, _fosm_at_mean(d, u, ev))
 
 
 def _floats(v) -> np.ndarray:
@@ -682,7 +480,7 @@ def _sigma_label(m: float) -> str:
 
 
 def parameter_sweep_figure(data: Mapping, title: str | None = None) -> Figure:
-    """Y_d, X_d and R_d against the swept parameter (``parameter_sweep`` data), one line
+    """Y_d, X_d and R_d against the swept parameter (``study.parameter_sweep`` data), one line
     per design, with FOSM's linear estimate drawn over the samples.
 
     Per design: the sampled outputs (● feasible, ○ infeasible, ▽ fallen), the
@@ -765,35 +563,20 @@ def parameter_sweep_figure(data: Mapping, title: str | None = None) -> Figure:
     return fig
 
 
-def write_sweep_figures(
-    designs, out_dir: str, mean=(0.1, 0.1), sigma=(0.01, 0.01), *, evaluator=None,
-    k: float = 3.0, n: int = 25,
-) -> list[str]:  # fmt: skip
-    """Sweep named designs over mean ± kσ of each uncertain parameter of the evaluator
-    (friction, restitution) and write ``sweep_<parameter>.png`` (``parameter_sweep_figure``)
-    and ``sweeps.json`` (``{"mean", "sigma", "sweeps": {parameter: parameter_sweep
-    data}}``) into ``out_dir``, each atomically.
-
-    One evaluator call per parameter (all designs × all points) and, for an MJX
-    evaluator, one ``values_and_jacobians`` call at the mean for both.  Returns the
-    paths written (the PNGs, then the JSON).
-    """
-    from mjx_gait import results
-
-    named = _designs(designs)
-    ev = _sweep_evaluator(evaluator)
-    u = _param_vector(mean, ev.n_params, "mean")
-    s = _param_vector(sigma, ev.n_params, "sigma", positive=True)
-    d = np.stack(list(named.values()))
-    for i in range(ev.n_params):  # a bad argument fails before the Jacobian
-        _sweep_values(ev, i, u, s, float(k), n)
-    lin = _fosm_at_mean(d, u, ev)
-    sweeps = {p.name: _sweep(list(named), d, i, u, s, float(k), n, ev, lin)
-              for i, p in enumerate(ev.params)}  # fmt: skip
+def write_sweep_figures(sweeps: Mapping, out_dir: str) -> list[str]:
+    """Draw a sweeps document (``study.parameter_sweeps``: ``{"kind": "sweeps", "mean",
+    "sigma", "k", "sweeps": {parameter: data}}``) and write ``sweep_<parameter>.png``
+    (``parameter_sweep_figure``) per parameter and the document as ``sweeps.json`` into
+    ``out_dir``, each atomically.  Returns the paths written (the PNGs, then the JSON).
+    ``study.write_sweep_figures`` simulates named designs and calls this."""
+    if not isinstance(sweeps, Mapping) or sweeps.get("kind") != "sweeps":
+        raise ValueError(
+            "write_sweep_figures draws a sweeps document (study.parameter_sweeps); "
+            "to simulate designs call study.write_sweep_figures"
+        )
     os.makedirs(out_dir, exist_ok=True)
     written = [save_figure(parameter_sweep_figure(data), os.path.join(out_dir, f"sweep_{name}.png"))
-               for name, data in sweeps.items()]  # fmt: skip
+               for name, data in sweeps["sweeps"].items()]  # fmt: skip
     path = os.path.join(out_dir, SWEEPS_JSON)
-    results.write_json_atomic(path, {"kind": "sweeps", "mean": u.tolist(), "sigma": s.tolist(),
-                                     "k": float(k), "sweeps": sweeps})  # fmt: skip
+    results.write_json_atomic(path, sweeps)
     return [*written, path]

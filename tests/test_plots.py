@@ -1,6 +1,8 @@
-"""Figures (``mjx_gait.plots``) from plain data and a small results document."""
+"""Figures (``mjx_gait.plots``) from plain data and a small results document; the data
+that needs an evaluator comes from ``mjx_gait.study``."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -85,8 +87,56 @@ def test_write_figures_robust_and_sa(tmp_path):
     assert all(is_png(p) for p in written)
     best = {"design": doc["robust"]["best"]["design"]}
     sa_doc = {"kind": "sa", "config": {"friction": 0.1}, "start": doc["start"], "best": best}
-    written, errors = plots.write_figures(sa_doc, str(tmp_path / "s"), com_figure_=False)
+    written, errors = plots.write_figures(sa_doc, str(tmp_path / "s"))  # no COM: no Fig. 5
     assert errors == [] and [p.split("/")[-1] for p in written] == list(plots.SA_FIGURES[1:])
+
+
+def test_compared_designs_shows_the_robust_design_only_when_robust_feasible():
+    doc = robust_doc()
+    assert list(plots.compared_designs(doc)) == ["deterministic", "robust"]
+    doc["robust"]["best"]["feasible"] = False
+    assert list(plots.compared_designs(doc)) == ["deterministic"]
+    del doc["robust"]
+    assert list(plots.compared_designs(doc)) == ["deterministic"]
+
+
+def test_plots_simulates_nothing():
+    """plots draws from data: of the package it imports only designs, results documents and
+    the units table (at any depth; no evaluator, engine, estimator or ``study``), and no
+    JAX: ``study`` computes what needs an evaluator."""
+    from test_layout import _graph
+
+    assert _graph()["mjx_gait.plots"] == {"mjx_gait.gait", "mjx_gait.results", "mjx_gait.outcome"}
+    assert "jax" not in Path(plots.__file__).read_text()
+    assert not hasattr(plots, "com_trajectories") and not hasattr(plots, "parameter_sweep")
+    from mjx_gait import outcome
+
+    assert plots.UNITS is outcome.UNITS and plots.LABELS is outcome.LABELS  # one table
+
+
+def test_study_write_figures_simulates_fig5_then_plots_draws(tmp_path):
+    """``study.write_figures`` runs ``com_trajectories`` at the document's floor with the
+    evaluator it is given and hands the trajectories to ``plots.write_figures``."""
+    from mjx_gait import study
+
+    class Trajectories:
+        trajectory = True
+
+        def __init__(self):
+            self.calls = []
+
+        def __call__(self, designs, env):
+            self.calls.append((np.shape(designs), np.asarray(env).tolist()))
+            com = np.cumsum(np.ones((len(designs), 240, 3)), axis=1)
+            return mg.Outcome(None, None, None, None, None, com=com)
+
+    ev = Trajectories()
+    doc = robust_doc()
+    sa_doc = {"kind": "sa", "config": {"friction": 0.12, "restitution": 0.3},
+              "start": doc["start"], "best": doc["robust"]["best"]}  # fmt: skip
+    written, errors = study.write_figures(sa_doc, str(tmp_path), evaluator=ev)
+    assert errors == [] and ev.calls == [((2, 4, 5), [0.12, 0.3])]  # start and best, one call
+    assert [Path(p).name for p in written] == list(plots.SA_FIGURES)
 
 
 def test_one_failing_figure_keeps_the_others(tmp_path, capsys):

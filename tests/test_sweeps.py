@@ -1,6 +1,6 @@
-"""One-parameter sweeps against FOSM's linear estimate (``plots.parameter_sweep`` and its
-figures): an analytic stand-in for the exact numbers, a short MJX evaluator and the
-C engine for the real machinery."""
+"""One-parameter sweeps against FOSM's linear estimate (``study.parameter_sweep`` computes,
+``plots.parameter_sweep_figure`` draws): an analytic stand-in for the exact numbers, a short
+MJX evaluator and the C engine for the real machinery."""
 
 import json
 import os
@@ -11,7 +11,7 @@ import pytest
 from matplotlib.figure import Figure
 
 import mjx_gait as mg
-from mjx_gait import plots
+from mjx_gait import plots, study
 from mjx_gait.rollout import FLOOR, Outcome
 
 pytestmark = pytest.mark.xdist_group("sweeps")  # one worker compiles the short evaluator
@@ -79,7 +79,7 @@ def _line(ax, x, y):
 def test_toy_sweep_numbers_and_fosm_entries(toy):
     ev = Counting(toy)
     a1 = DESIGNS["deterministic"][0, 0]
-    data = plots.parameter_sweep(DESIGNS, 0, (0.1, 0.1), (0.01, 0.02), n=N, evaluator=ev)
+    data = study.parameter_sweep(DESIGNS, 0, (0.1, 0.1), (0.01, 0.02), n=N, evaluator=ev)
     assert ev.calls == [((2, 4, 5), (1, N, 2))]  # every design × point, one call
     # one Jacobian call per design: the one-design program the robust validation compiles
     assert ev.jacobian_calls == len(DESIGNS)
@@ -105,7 +105,7 @@ def test_toy_sweep_numbers_and_fosm_entries(toy):
     assert fo["std"]["x_d"] == pytest.approx(30.0, rel=1e-5)  # |J| σ_friction alone
     assert fo["mean"]["y_d"] == pytest.approx(y[N // 2], abs=1e-4)
     # restitution: its own column of the Jacobian, σ_restitution, friction held at the mean
-    rest = plots.parameter_sweep(DESIGNS, 1, (0.1, 0.1), (0.01, 0.02), n=N, evaluator=toy)
+    rest = study.parameter_sweep(DESIGNS, 1, (0.1, 0.1), (0.01, 0.02), n=N, evaluator=toy)
     fo = rest["designs"]["robust"]["fosm"]
     assert rest["parameter"] == "restitution" and rest["sigma"] == 0.02
     np.testing.assert_allclose([fo["jacobian"]["y_d"], fo["jacobian"]["x_d"]], [30, 100],
@@ -116,32 +116,54 @@ def test_toy_sweep_numbers_and_fosm_entries(toy):
 
 
 def test_toy_sweep_holds_the_other_parameter_at_the_mean_and_marks_a_fall(toy):
-    data = plots.parameter_sweep(DESIGNS["robust"], 0, (0.1, 0.25), 0.01, n=5, evaluator=toy)
+    data = study.parameter_sweep(DESIGNS["robust"], 0, (0.1, 0.25), 0.01, n=5, evaluator=toy)
     row = data["designs"]["design"]
     x = np.asarray(data["values"])
     np.testing.assert_allclose(row["outputs"]["x_d"], 3000 * (x - 0.1) + 25.0, atol=1e-3)
     assert data["u0"] == [0.1, 0.25]
-    fell = plots.parameter_sweep(DESIGNS["robust"], 0, (0.07, 0.1), 0.005, n=5, evaluator=toy)
+    fell = study.parameter_sweep(DESIGNS["robust"], 0, (0.07, 0.1), 0.005, n=5, evaluator=toy)
     fo = fell["designs"]["design"]["fosm"]
     assert fo["fallen"] is True and fo["n_s"] == 100
     assert all(v is None for v in fo["std"].values())  # inf → null: no FOSM band
     plots.parameter_sweep_figure(fell)  # draws without a band
     ev = Counting(toy)  # a bad argument fails before any rollout or Jacobian
     with pytest.raises(ValueError, match="friction must be finite and > 0"):
-        plots.parameter_sweep(DESIGNS, 0, (0.02, 0.1), 0.01, evaluator=ev)
+        study.parameter_sweep(DESIGNS, 0, (0.02, 0.1), 0.01, evaluator=ev)
     with pytest.raises(ValueError, match="index must be 0..1"):
-        plots.parameter_sweep(DESIGNS, 2, evaluator=ev)
+        study.parameter_sweep(DESIGNS, 2, evaluator=ev)
     with pytest.raises(ValueError, match="n must be"):
-        plots.parameter_sweep(DESIGNS, 0, n=1, evaluator=ev)
-    with pytest.raises(ValueError, match="sigma must be 2"):
-        plots.parameter_sweep(DESIGNS, 0, sigma=(0.01, -0.01), evaluator=ev)
+        study.parameter_sweep(DESIGNS, 0, n=1, evaluator=ev)
+    with pytest.raises(ValueError, match="sigma must be >= 0"):
+        study.parameter_sweep(DESIGNS, 0, sigma=(0.01, -0.01), evaluator=ev)
+    with pytest.raises(ValueError, match="sigma must be > 0"):  # a sweep needs a width
+        study.parameter_sweep(DESIGNS, 0, sigma=(0.01, 0.0), evaluator=ev)
+    with pytest.raises(ValueError, match="mean must have 2 entries"):
+        study.parameter_sweeps(DESIGNS, (0.1, 0.1, 0.1), evaluator=ev)
     with pytest.raises(ValueError, match="restitution"):  # the second sweep's range
-        plots.write_sweep_figures(DESIGNS, "unused", (0.1, 0.02), 0.01, evaluator=ev)
+        study.write_sweep_figures(DESIGNS, "unused", (0.1, 0.02), 0.01, evaluator=ev)
     assert ev.calls == [] and ev.jacobian_calls == 0
 
 
+def test_plots_draws_a_sweeps_document_and_refuses_designs(toy, tmp_path):
+    """``plots.write_sweep_figures`` writes what ``study.parameter_sweeps`` computed, with no
+    evaluator of its own; given designs it says where the simulating version is."""
+    ev = Counting(toy)
+    doc = study.parameter_sweeps(DESIGNS, (0.1, 0.1), (0.01, 0.02), evaluator=ev, n=5)
+    assert ev.calls == [((2, 4, 5), (1, 5, 2))] * 2 and ev.jacobian_calls == len(DESIGNS)
+    assert doc["kind"] == "sweeps" and list(doc["sweeps"]) == ["friction", "restitution"]
+    assert doc["sweeps"]["restitution"]["sigma"] == 0.02
+    paths = plots.write_sweep_figures(doc, str(tmp_path / "s"))
+    assert [os.path.basename(p) for p in paths] == [
+        "sweep_friction.png", "sweep_restitution.png", "sweeps.json"]  # fmt: skip
+    with open(paths[2]) as f:
+        assert json.load(f) == json.loads(json.dumps(doc))
+    with pytest.raises(ValueError, match="study.write_sweep_figures"):
+        plots.write_sweep_figures(DESIGNS, str(tmp_path / "t"))
+    assert len(ev.calls) == 2  # drawing ran nothing
+
+
 def test_toy_figure_draws_samples_tangent_band_and_limits(toy):
-    data = plots.parameter_sweep(DESIGNS, 0, n=N, evaluator=toy)
+    data = study.parameter_sweep(DESIGNS, 0, n=N, evaluator=toy)
     fig = plots.parameter_sweep_figure(data, title="t")
     assert isinstance(fig, Figure) and len(fig.axes) == 3
     assert [ax.get_ylabel() for ax in fig.axes] == ["Y_d [mm]", "X_d [mm]", "R_d [deg]"]
@@ -179,7 +201,7 @@ def test_toy_figure_draws_samples_tangent_band_and_limits(toy):
 
 def test_c_engine_gives_the_samples_without_a_fosm_line(tmp_path):
     ev = mg.make_evaluator(engine="c", n_output_steps=SHORT, nthread=2)
-    data = plots.parameter_sweep(DESIGNS, 1, n=5, evaluator=ev)
+    data = study.parameter_sweep(DESIGNS, 1, n=5, evaluator=ev)
     assert data["fosm"] is False and data["engine"] == "c" and "values only" in data["fosm_note"]
     assert all(row["fosm"] is None for row in data["designs"].values())
     assert len(data["designs"]["robust"]["outputs"]["y_d"]) == 5
@@ -191,7 +213,7 @@ def test_c_engine_gives_the_samples_without_a_fosm_line(tmp_path):
 
 def test_mjx_sweep_one_call_and_the_tangent_touches_the_samples_at_the_mean(short):
     ev = Counting(short)
-    data = plots.parameter_sweep(DESIGNS, 0, n=N, evaluator=ev)
+    data = study.parameter_sweep(DESIGNS, 0, n=N, evaluator=ev)
     assert ev.calls == [((2, 4, 5), (1, N, 2))]
     assert data["n_output_steps"] == SHORT and data["engine"] == "jax" and data["fosm"] is True
     assert list(data["designs"]) == ["deterministic", "robust"]
@@ -213,7 +235,7 @@ def test_mjx_sweep_one_call_and_the_tangent_touches_the_samples_at_the_mean(shor
 def test_mjx_write_sweep_figures(short, tmp_path):
     ev = Counting(short)
     out = tmp_path / "figs"
-    paths = plots.write_sweep_figures(DESIGNS, str(out), (0.1, 0.1), (0.01, 0.01), evaluator=ev,
+    paths = study.write_sweep_figures(DESIGNS, str(out), (0.1, 0.1), (0.01, 0.01), evaluator=ev,
                                       n=N)  # fmt: skip
     assert [os.path.basename(p) for p in paths] == [
         "sweep_friction.png", "sweep_restitution.png", "sweeps.json"]  # fmt: skip

@@ -280,12 +280,12 @@ def write_extras(args, doc: dict, out_dir: str, model, best: dict, floor, prog: 
 
 
 def report_figures(doc: dict, out_dir: str, prog: str, **kw) -> list:
-    """``plots.write_figures`` inside a command: one line on success, one line per
+    """``study.write_figures`` inside a command: one line on success, one line per
     failure (stderr); never raises (the results files are already written)."""
-    from mjx_gait import plots
+    from mjx_gait import study
 
     try:
-        written, errors = plots.write_figures(doc, out_dir, **kw)
+        written, errors = study.write_figures(doc, out_dir, **kw)
     except Exception as exc:  # noqa: BLE001 - a figure never stops a run
         written, errors = [], [f"{type(exc).__name__}: {exc}"]
     for e in errors:

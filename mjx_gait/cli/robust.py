@@ -172,13 +172,13 @@ def main(argv=None) -> int:
 
 
 def report_sweeps(doc: dict, out_dir: str, evaluate, cfg: dict) -> list:
-    """``plots.write_sweep_figures`` of the validated designs (sweep_friction.png,
+    """``study.write_sweep_figures`` of the validated designs (sweep_friction.png,
     sweep_restitution.png, sweeps.json): one line on success or failure, never raises."""
-    from mjx_gait import plots
+    from mjx_gait import study
 
     designs = robust.validated_designs(doc)
     try:
-        written = plots.write_sweep_figures(designs, out_dir, cfg["mean"], cfg["sigma"],
+        written = study.write_sweep_figures(designs, out_dir, cfg["mean"], cfg["sigma"],
                                             evaluator=evaluate)  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - a figure never stops a run
         text = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
