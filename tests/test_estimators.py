@@ -166,7 +166,10 @@ def test_sigma_points_integrate_the_second_moments_exactly():
 def test_floor_streams_never_share_a_seed():
     opt = {robust.floor_seed(robust.OPTIMIZER_STREAM, s, i) for s in range(4) for i in range(50)}
     val = {robust.floor_seed(robust.VALIDATION_STREAM, s) for s in (2024, 0, 1, 2, 3)}
-    assert len(opt) == 200 and not opt & val
+    tune = {robust.floor_seed(robust.TUNING_STREAM, s) for s in (2024, 0, 1, 2, 3)}
+    assert len(opt) == 200 and len(tune) == 5 and not opt & val and not tune & (opt | val)
+    streams = (robust.OPTIMIZER_STREAM, robust.VALIDATION_STREAM, robust.TUNING_STREAM)
+    assert len(set(streams)) == 3
 
 
 # ------------------------------------------------------------- the robust objective
@@ -213,7 +216,8 @@ def cfg(**kw):
         seed=0,
         robust_step_start=0.1,
         robust_step_end=0.01,
-        confidence=0.95,
+        target=0.9,  # 16 of 16 give the exact 80 % bound 0.2^(1/16) = 0.904
+        confidence=0.8,
         chance_weight=500.0,
     )
     c.update(kw)
@@ -242,11 +246,11 @@ def test_screening_runs_the_rest_of_the_floors_only_for_proposals_feasible_on_al
     assert ev.calls == [(2, (1, 4, 2)), (2, (1, 12, 2))]  # the second call: the one passer
     assert list(r.outcome["floors"]) == [16, 4]
     assert r.outcome["feasible_fraction"][0] == 1.0 and r.outcome["feasible_fraction"][1] < 1
-    # 16 of 16 feasible: a Wilson bound of 0.855 < 0.95, so even the good design is not
-    # robust-feasible at P = 16 and pays (0.95 − 0.855)·w_c on top of −μ_Yd
-    assert not r.feasible.any()
-    short = 0.95 - unc.wilson_lower(16, 16)
-    assert r.value[0] == pytest.approx(-(200 - 6.9**2) + 500.0 * short)
+    # 16 of 16 feasible: the exact 80 % bound 0.904 >= 0.9, robust-feasible, no penalty; the
+    # screened-out design is never robust-feasible and pays its shortfall on the 4 floors
+    assert list(r.feasible) == [True, False]
+    assert r.outcome["feasible_lower"][0] == pytest.approx(0.2 ** (1 / 16))
+    assert r.value[0] == pytest.approx(-(200 - 6.9**2))
     assert r.value[0] < r.value[1]
 
 
@@ -254,10 +258,10 @@ def test_the_chance_constraint_is_met_only_with_enough_feasible_floors():
     ev = FakeEvaluator()
     good = np.zeros((1, 4, 5))
     good[0, 1, 0], good[0, 2, 0] = 6.9, 36.0
-    f = robust.SampledObjective(ev, cfg(floors=64, screen=16))
+    f = robust.SampledObjective(ev, cfg(floors=64, screen=16, target=0.95))
     f.renew(0)
     r = f(good)
-    assert r.outcome["feasible_lower"][0] == pytest.approx(unc.wilson_lower(64, 64))
+    assert r.outcome["feasible_lower"][0] == pytest.approx(unc.exact_lower(64, 64, 0.8))
     assert r.feasible[0] and r.value[0] == pytest.approx(-(200 - 6.9**2))
     good[0, 2, 0] = 18.0  # now falls above friction 0.118: 1.8 σ, about 3.6 % of floors
     r = f(good)
@@ -331,8 +335,105 @@ def test_renewal_rescores_the_current_design_on_the_new_floors():
 def test_a_sampled_search_flattens_the_v_and_meets_the_chance_constraint():
     """From a V of 1000 deg per unit friction that falls on half the floors, the search
     finds designs meeting the chance constraint: the optimizer sees the whole V."""
-    c = cfg(robust_iterations=120, floors=64, screen=16, renew_every=25)
+    c = cfg(robust_iterations=120, floors=64, screen=16, renew_every=25, target=0.95)
     out = _run(c)
     assert out["best"]["feasible"]
     o = out["best"]["outcome"]
     assert o["feasible_lower"] >= 0.95 and o["floors"] == 64
+
+
+class FallsOn:
+    """An evaluator that falls (N_s = 10) exactly on the floors whose friction is in
+    ``bad`` and walks feasibly (Y_d 150 mm, X_d = R_d = 0, Z_h 215 mm) on every other one;
+    records the env shape of every call."""
+
+    n_output_steps = N
+    params = FLOOR
+    n_params = 2
+    nominal = np.array([0.1, 0.1])
+    engine = "c"
+    gives_jacobians = False
+    model = None
+
+    def __init__(self, bad=()):
+        self.bad = np.asarray(bad, float)
+        self.calls = []
+
+    def __call__(self, designs, env):
+        d, e = np.asarray(designs, float), np.asarray(env, float)
+        self.calls.append((d.shape[0], e.shape))
+        f = np.broadcast_to(e, (d.shape[0],) + e.shape[1:])[..., 0]
+        z = np.zeros_like(f)
+        return Out(y_d=z + 150.0, x_d=z, r_d=z, z_h=z + 215.0,
+                   n_s=np.where(np.isin(f, self.bad), 10, N))  # fmt: skip
+
+
+def _objective(bad_at, **kw):
+    """A ``SampledObjective`` on its first floor set whose stand-in falls on the floors at
+    the given indices of that (extreme-first) set."""
+    ev = FallsOn()
+    f = robust.SampledObjective(ev, cfg(**kw))
+    f.renew(0)
+    ev.bad = f.points[list(bad_at), 0]
+    assert len(set(ev.bad)) == len(bad_at)  # distinct frictions: the pattern is exact
+    return f, ev
+
+
+def test_a_low_target_does_not_pass_a_design_on_its_screen_alone():
+    """--target 0.8 --confidence 0.7: one failure on the 8-floor screen leaves L >= 0.8
+    reachable (31/32 gives 0.925), so the design runs on all 32 floors and is judged there:
+    it falls on 7 of them (25/32: 0.722 < 0.8) and is not robust-feasible.  (Scored on the
+    screen alone, 7 of 8 feasible gave Wilson's 0.801 >= 0.8: robust-feasible.)"""
+    f, ev = _objective([0, 10, 12, 14, 16, 18, 20], floors=32, screen=8, target=0.8,
+                       confidence=0.7)  # fmt: skip
+    r = f(np.zeros((1, 4, 5)))
+    assert ev.calls == [(1, (1, 8, 2)), (1, (1, 24, 2))]
+    assert r.outcome["floors"][0] == 32 and r.outcome["feasible_fraction"][0] == 25 / 32
+    assert r.outcome["feasible_lower"][0] == pytest.approx(unc.exact_lower(25, 32, 0.7))
+    assert not r.feasible[0]
+
+
+def test_one_failure_on_the_screen_is_allowed_where_the_target_allows_it():
+    """P = 66 at the defaults (0.95, 80 %): 65/66 gives L = 0.955 >= 0.95, so a design that
+    falls on the most extreme floor only is robust-feasible; two failures on the screen
+    (64/66 at best: 0.936) reject it after the screen's 16 floors."""
+    f, ev = _objective([0], floors=66, screen=16, target=0.95, confidence=0.8)
+    r = f(np.zeros((1, 4, 5)))
+    assert r.outcome["floors"][0] == 66 and r.feasible[0]
+    assert r.outcome["feasible_lower"][0] == pytest.approx(unc.exact_lower(65, 66, 0.8))
+    f, ev = _objective([0, 1], floors=66, screen=16, target=0.95, confidence=0.8)
+    r = f(np.zeros((1, 4, 5)))
+    assert ev.calls == [(1, (1, 16, 2))] and r.outcome["floors"][0] == 16 and not r.feasible[0]
+
+
+def test_the_screen_rejects_exactly_where_the_target_is_out_of_reach():
+    for p, target, conf in ((32, 0.95, 0.8), (66, 0.95, 0.8), (32, 0.8, 0.7), (8, 0.8, 0.8)):
+        fails = np.arange(p + 1)
+        reach = unc.exact_lower(p - fails, p, conf) >= target
+        np.testing.assert_array_equal(robust.screen_rejects(fails, p, target, conf), ~reach)
+    assert list(robust.screen_rejects([0, 1], 32, 0.95, 0.8)) == [False, True]
+    assert list(robust.screen_rejects([0, 1, 2], 66, 0.95, 0.8)) == [False, False, True]
+
+
+@pytest.mark.parametrize("quick", [False, True])
+def test_the_chance_constraints_confidence_is_what_it_says(quick):
+    """A design whose true P(feasible) is exactly the target passes the chance constraint
+    with probability at most 1 − confidence (the exact bound's guarantee).  With Wilson's
+    bound at the old 90 %, it passed 32/32 with probability 0.95^32 = 0.19 > 0.1."""
+    from scipy.stats import binom
+
+    c = robust.config(quick=quick)
+    p, target, conf = c["floors"], c["target"], c["confidence"]
+    k = np.arange(p + 1)
+    passes = robust.chance_lower(k, p, conf) >= target
+    assert passes[-1]  # reachable: p of p feasible floors pass
+    assert binom.pmf(k[passes], p, target).sum() <= 1 - conf
+    k32 = np.arange(33)
+    old = unc.wilson_lower(k32, 32, 0.9) >= 0.95
+    assert binom.pmf(k32[old], 32, 0.95).sum() > 0.1  # what Wilson at "90 %" gave
+
+
+def test_an_unreachable_target_is_refused_in_one_line():
+    with pytest.raises(ValueError, match=r"target 0.95 is unreachable with 8 floors at confid"):
+        robust.config(quick=True, target=0.95, confidence=0.9)  # the old --quick: L <= 0.750
+    assert robust.config(floors=64, confidence=0.95)["floors"] == 64  # 64/64: 0.954

@@ -207,6 +207,22 @@ def resolve(defaults: dict, given: dict, args, kind: str, prog: str):
     return stored, (meta, arrays)
 
 
+def prepare(cfg: dict, out: str):
+    """Everything a run needs that can fail on bad input, before JAX starts:
+    floor, start design, robot model, output folder (``ValueError``, one line)."""
+    from mjx_gait import floor as floor_lib
+    from mjx_gait import results as res
+    from mjx_gait.model import load_model
+
+    floor_lib.check_floor(cfg["friction"], cfg["restitution"])
+    if cfg["method"] == "pt" and cfg["replicas"] < 2:
+        raise ValueError("--replicas must be >= 2 for --method pt")
+    start, source = load_design(cfg["start"])
+    model = load_model(xml_path=cfg.get("xml"))
+    res.check_out_dir(out)
+    return start, source, model
+
+
 def check_layout(meta: dict | None, evaluate) -> dict:
     """The compiled layout of ``evaluate`` (device count, chunk), checked against a
     resumed checkpoint's: float32 outputs differ at rounding level between layouts

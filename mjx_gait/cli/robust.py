@@ -1,21 +1,34 @@
-"""``python -m mjx_gait.robust``: the package's main job — deterministic SA, robust SA,
-Monte Carlo validation (paper Fig. 1; ``mjx_gait.robust.pipeline``).
+"""``python -m mjx_gait.robust``: the package's main job — the deterministic search, the
+robust search on sampled floors with a chance constraint, and the Monte Carlo validation
+(paper Fig. 1; ``mjx_gait.robust.pipeline``).
 
-    python -m mjx_gait.robust [--quick] [--method sa|pt|chains|restarts|cmaes]
-                              [--replicas 8] [--seed 0]
-                              [--out runs/robust] [--mc-samples 256]
-                              [--iterations 500] [--robust-iterations 1200]
-                              [--weights default|paper-eq28] [--sigma 0.01,0.01]
-                              [--friction 0.1] [--restitution 0.1] [--xml FILE]
-                              [--checkpoint-every 25] [--resume DIR]
-                              [--no-figures] [--video]
+    python -m mjx_gait.robust [--quick] [--method restarts|sa|pt|chains|cmaes]
+                              [--replicas 16] [--seed 0] [--start paper-initial|FILE]
+                              [--out runs/robust] [--iterations 103]
+                              [--estimator sample|sigma|fosm] [--robust-iterations 200]
+                              [--floors 32] [--target 0.95] [--confidence 0.8]
+                              [--mc-samples 1024] [--weights default|paper-eq28]
+                              [--sigma 0.01,0.01] [--friction 0.1] [--restitution 0.1]
+                              [--xml FILE] [--engine jax|c] [--checkpoint-every 25]
+                              [--resume DIR] [--no-progress] [--no-figures] [--video]
+
+The defaults: ``restarts`` (K = 16, 103 iterations) from ``paper-initial``; then, if it
+found a feasible design, 200 iterations of the robust SA with the ``sample`` estimator
+(32 floors per proposal; robust-feasible: the paper's 3σ bands and the exact 80 % lower
+bound of P(feasible) ≥ 0.95, i.e. all 32 floors feasible); then both final designs on 1024
+fresh floors.  ``--robust-iterations`` defaults by estimator: 200 (sample), 400 (sigma),
+1200 (fosm).  ``--engine c`` runs the deterministic stage, a sample or sigma robust stage
+and the Monte Carlo in C MuJoCo (float64); FOSM (``--estimator fosm``, the validation's
+FOSM column) always runs in MJX; ``results.json`` records each stage's engine.
 
 Writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
 ``validation``), ``DIR/run.json`` (wall times, evaluator layout) and the tables
 as CSV (``tab3.csv``, ``tab5.csv``, ``tab6.csv``, ``validation.csv``), each
 atomically, then the paper's figures as PNG (``--no-figures`` skips them) and,
-with ``--video``, ``walk.mp4`` of the robust optimum.  ``--quick`` runs a short
-budget from the bundled ``mjx-sa0`` design so that every stage runs in minutes.
+with ``--video``, ``walk.mp4`` of the final design.  ``--quick`` runs every stage on a
+tiny budget (10 + 10 iterations, 16 validation floors) from the bundled ``mjx-sa0``
+design, with 8 floors per proposal at target 0.8 and 80 % confidence, so that a
+robust-feasible design is reachable (8 of 8 floors give L = 0.818).
 Both SA stages checkpoint to ``DIR/checkpoint.npz``; ``--resume DIR`` alone
 continues with the options stored there.
 """
@@ -37,16 +50,16 @@ from mjx_gait.cli import (
     interrupted_message,
     nonnegative_pair,
     positive_int,
+    prepare,
     resolve,
     start_evaluator,
     write_extras,
 )
-from mjx_gait.cli.sa import prepare
 
 PROG = "python -m mjx_gait.robust"
 KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + ("robust_iterations", "mc_samples", "weights", "sigma",
-                                   "estimator", "floors", "target")  # fmt: skip
+                                   "estimator", "floors", "target", "confidence")  # fmt: skip
 
 
 def probability(text: str) -> float:
@@ -64,7 +77,12 @@ def probability(text: str) -> float:
 
 def parse_args(argv):
     p = ArgParser(prog=PROG, description=describe(__doc__))
-    p.add_argument("--quick", action="store_true", help="short budget from mjx-sa0 (minutes)")
+    p.add_argument(
+        "--quick", action="store_true",
+        help="every stage on a tiny budget from mjx-sa0 (minutes), with "
+        f"{robust.QUICK['floors']} floors per proposal at --target {robust.QUICK['target']} "
+        f"and --confidence {robust.QUICK['confidence']}: a robust-feasible design is reachable",
+    )  # fmt: skip
     p.add_argument("--out", default=None, help="output folder (default runs/robust)")
     p.add_argument(
         "--mc-samples", type=positive_int, default=None,
@@ -72,7 +90,8 @@ def parse_args(argv):
     )  # fmt: skip
     p.add_argument(
         "--robust-iterations", type=positive_int, default=None,
-        help=f"robust SA iterations (default {robust.DEFAULTS['robust_iterations']})",
+        help="robust SA iterations (default by --estimator: "
+        + ", ".join(f"{n} for {e}" for e, n in robust.ROBUST_ITERATIONS.items()) + ")",
     )  # fmt: skip
     p.add_argument(
         "--weights", choices=("default", "paper-eq28"), default=None,
@@ -93,14 +112,20 @@ def parse_args(argv):
         f"{robust.DEFAULTS['target']})",
     )  # fmt: skip
     p.add_argument(
+        "--confidence", type=probability, default=None,
+        help="one-sided confidence of that bound, exact (Clopper-Pearson), in [0.5, 1) "
+        f"(default {robust.DEFAULTS['confidence']}: with 32 floors only 32/32 reaches 0.95)",
+    )  # fmt: skip
+    p.add_argument(
         "--sigma", type=nonnegative_pair, default=None,
         help="sigma of friction,restitution (>= 0 each, default 0.01,0.01)",
     )  # fmt: skip
     add_run_args(
         p,
         "engine of the value-only work (the deterministic stage, a sample or sigma robust "
-        "stage, the Monte Carlo validation): jax (MJX, the default) or c (C MuJoCo, "
-        "float64); FOSM always runs in MJX",
+        "stage, the validation's Monte Carlo): jax (MJX, the default) or c (C MuJoCo, "
+        "float64); FOSM (--estimator fosm, the validation's FOSM column) always runs in "
+        "MJX; results.json records each stage's engine",
     )  # fmt: skip
     args = p.parse_args(argv)
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
@@ -132,14 +157,18 @@ def main(argv=None) -> int:
         return fail(PROG, exc)
     meta0 = stored[0] if stored else None
     try:
-        evaluate, layout = start_evaluator(model, meta0)
+        evaluate, layout = start_evaluator(model, meta0, cfg["engine"])
     except ValueError as exc:
         return fail(PROG, exc)
-    mc_evaluate = None
-    if cfg["engine"] == "c":
-        from mjx_gait.evaluator import make_evaluator
+    mjx = []  # the MJX evaluator of FOSM under --engine c, built when the pipeline needs it
 
-        mc_evaluate = make_evaluator(model, engine="c", early_stop=True)
+    def fosm_evaluator():
+        if not mjx:
+            from mjx_gait.evaluator import make_evaluator
+
+            mjx.append(make_evaluator(model))
+        return mjx[0]
+
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
     resume = (meta0, search.snapshot_from(*stored)) if stored else None
 
@@ -153,7 +182,7 @@ def main(argv=None) -> int:
         doc, walls = robust.pipeline(
             evaluate, start, cfg, progress=not args.no_progress,
             checkpoint_every=args.checkpoint_every, saver=saver, resume=resume, echo=print,
-            mc_evaluate=mc_evaluate,
+            fosm_evaluate=fosm_evaluator if cfg["engine"] == "c" else None,
         )  # fmt: skip
     except KeyboardInterrupt:
         print(interrupted_message(PROG, out_dir), file=sys.stderr)
@@ -165,9 +194,9 @@ def main(argv=None) -> int:
     print(robust.format_validation(doc["validation"]))
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")
-    write_extras(args, doc, out_dir, model, robust.final_best(doc), cfg["mean"], PROG)
-    if not args.no_figures:
-        report_sweeps(doc, out_dir, evaluate, cfg)
+    write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG)
+    if not args.no_figures:  # MJX where it was built: the sweeps then show FOSM's band too
+        report_sweeps(doc, out_dir, mjx[0] if mjx else evaluate, cfg)
     return 0
 
 

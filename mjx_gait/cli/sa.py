@@ -38,7 +38,7 @@ from mjx_gait.cli import (
     finish,
     given_options,
     interrupted_message,
-    load_design,
+    prepare,
     resolve,
     start_evaluator,
     write_extras,
@@ -56,22 +56,6 @@ def parse_args(argv):
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
         p.error("--replicas must be >= 2 for --method pt")
     return args
-
-
-def prepare(cfg: dict, out: str):
-    """Everything a run needs that can fail on bad input, before JAX starts:
-    floor, start design, robot model, output folder (``ValueError``, one line)."""
-    from mjx_gait import floor as floor_lib
-    from mjx_gait import results as res
-    from mjx_gait.model import load_model
-
-    floor_lib.check_floor(cfg["friction"], cfg["restitution"])
-    if cfg["method"] == "pt" and cfg["replicas"] < 2:
-        raise ValueError("--replicas must be >= 2 for --method pt")
-    start, source = load_design(cfg["start"])
-    model = load_model(xml_path=cfg.get("xml"))
-    res.check_out_dir(out)
-    return start, source, model
 
 
 def main(argv=None) -> int:

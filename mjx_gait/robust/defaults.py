@@ -1,0 +1,147 @@
+"""The robust run's configuration: ``DEFAULTS``, ``--quick``'s ``QUICK``, the per-estimator
+iteration counts and move sizes, the floor seed streams, and ``config`` /
+``complete_config`` / ``check_estimator`` (docs/robust.md).  JAX-free.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mjx_gait import search
+
+ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators (docs/robust.md)
+
+DEFAULTS = {
+    # deterministic stage: search.DEFAULTS' method (restarts, K = 16) for
+    # search.default_iterations(method) iterations (103; 500 for --method sa, the paper's)
+    "iterations": None,
+    "robust_method": "sa",  # the robust stage: the paper's one-proposal SA (docs/robust.md)
+    # the robust stage's estimator (docs/robust.md "Estimators"): "sample" (P floors per
+    # proposal, chance constraint), "sigma" (sigma points) or "fosm" (the paper's Eq. 36)
+    "estimator": "sample",
+    "robust_iterations": None,  # None: ROBUST_ITERATIONS[estimator]
+    "floors": 32,  # P, floors per proposal of the sample estimator
+    "screen": 8,  # ... of which a proposal runs the min(screen, floors) most extreme first,
+    # the rest unless the failures seen there already make L >= target unreachable
+    "renew_every": 25,  # [iterations] a fresh floor set every this many (0: never)
+    "target": 0.95,  # chance constraint: lower bound L of P(feasible) >= target
+    "confidence": 0.8,  # one-sided confidence of L, the exact (Clopper-Pearson) bound: with
+    # P = 32 only 32/32 reaches 0.95 (L = 0.2^(1/32) = 0.951; 31/32 gives 0.909)
+    "chance_weight": 100.0,  # [mm per unit of probability] penalty of a shortfall
+    "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
+    "mc_samples": 1024,  # validation floors, from a stream no choice ever saw
+    "mc_seed": 2024,  # seed of the validation floors (common to both designs)
+    "mean": [0.1, 0.1],  # U = (friction, restitution), nominal (--friction, --restitution)
+    "sigma": [0.01, 0.01],  # σ_u (docs/model.md)
+    "weights": "default",  # or "paper-eq28"
+    "start": "paper-initial",
+    # robust SA starts from a feasible optimum: a local search, not a new exploration
+    "robust_t_start": 10.0,  # [objective units]
+    "robust_t_end": 0.1,
+    # sample / sigma robust stages (measured, docs/robust.md); --estimator fosm: 0.1 -> 0.01
+    "robust_step_start": None,  # fraction of each bound's width (None: by estimator)
+    "robust_step_end": None,
+    "robust_explore_fraction": 0.0,
+}
+#: ``--quick``: every stage on a tiny budget.  Its chance constraint is reachable: 8 of 8
+#: feasible floors give L = 0.2^(1/8) = 0.818 >= 0.8 at 80 % confidence (7 of 8: 0.67).
+QUICK = {
+    "iterations": 10,
+    "robust_iterations": 10,
+    "mc_samples": 16,
+    "start": "mjx-sa0",
+    "floors": 8,
+    "screen": 4,
+    "renew_every": 5,
+    "target": 0.8,
+    "confidence": 0.8,
+}
+#: robust iterations by estimator when none are given (the pipeline's 30-minute budget on
+#: the 2-core CPU for sample; the paper's 1200 for fosm; docs/robust.md)
+ROBUST_ITERATIONS = {"sample": 200, "sigma": 400, "fosm": 1200}
+#: the robust stage's move size (start, end) [fraction of each bound's width] by estimator:
+#: the sampled estimators end finer, since their feasible set (every floor feasible) is narrow;
+#: they start as large as FOSM's, which finds a first such design quickly (docs/robust.md)
+ROBUST_STEPS = {"sample": (0.1, 0.005), "sigma": (0.1, 0.005), "fosm": (0.1, 0.01)}
+
+#: seed streams (numpy SeedSequence entropy) of the floors, never overlapping: the
+#: optimizer's floor sets, the pipeline's validation (seen by no choice of settings or
+#: designs) and the studies' and tuning's (benchmarks/estimators.py validates on it)
+OPTIMIZER_STREAM, VALIDATION_STREAM, TUNING_STREAM = 16001, 16002, 16003
+
+
+def floor_seed(stream: int, seed: int, index: int = 0) -> int:
+    """A 32-bit seed for floor set ``index`` of run ``seed`` in ``stream``."""
+    ss = np.random.SeedSequence([int(stream), int(seed), int(index)])
+    return int(ss.generate_state(1)[0])
+
+
+def config(quick: bool = False, *, complete: bool = True, **overrides) -> dict:
+    """A full robust-run config: the CLI defaults (``--quick``'s budget if ``quick``)
+    with ``overrides`` (iterations=, robust_iterations=, mc_samples=, start=, seed=,
+    mean=, sigma=, weights=, method=, estimator=, floors=, target=, ...);
+    ``complete=False`` leaves iteration counts that are None to ``complete_config``."""
+    # the lead merges search.DEFAULTS' command settings (xml, engine, start, friction,
+    # restitution) from the new settings module here: this one line
+    cfg = dict(search.DEFAULTS, **DEFAULTS)
+    if quick:
+        cfg.update(QUICK)
+    unknown = set(overrides) - set(cfg) - {"quick"}
+    if unknown:
+        raise ValueError(f"unknown robust config entries: {', '.join(sorted(unknown))}")
+    cfg.update(overrides, quick=bool(quick))
+    if "mean" in overrides:
+        cfg["friction"], cfg["restitution"] = (float(v) for v in cfg["mean"])
+    else:
+        cfg["mean"] = [cfg["friction"], cfg["restitution"]]
+    return complete_config(cfg) if complete else cfg
+
+
+def complete_config(cfg: dict) -> dict:
+    """``cfg`` with the iteration counts that are None filled in (the deterministic stage's
+    by its method, the robust stage's by ``ROBUST_ITERATIONS[estimator]``), checked
+    (``ValueError`` with a one-line message)."""
+    cfg = search.resolve_iterations(cfg)
+    if cfg.get("robust_iterations") is None:
+        check_estimator(dict(cfg, robust_iterations=1))
+        cfg["robust_iterations"] = ROBUST_ITERATIONS[cfg["estimator"]]
+    if cfg.get("robust_step_start") is None or cfg.get("robust_step_end") is None:
+        check_estimator(cfg)
+        a, b = ROBUST_STEPS[cfg["estimator"]]
+        cfg["robust_step_start"] = (
+            a if cfg.get("robust_step_start") is None else cfg["robust_step_start"]
+        )
+        cfg["robust_step_end"] = b if cfg.get("robust_step_end") is None else cfg["robust_step_end"]
+    check_estimator(cfg)
+    return cfg
+
+
+def check_estimator(cfg: dict) -> None:
+    """One-line errors for estimator settings that cannot run."""
+    if cfg["estimator"] not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {', '.join(ESTIMATORS)}, got "
+                         f"{cfg['estimator']!r}")  # fmt: skip
+    if not 0 < float(cfg["target"]) < 1:
+        raise ValueError(f"target must be in (0, 1), got {cfg['target']}")
+    if not 0.5 <= float(cfg["confidence"]) < 1:
+        raise ValueError(f"confidence must be in [0.5, 1), got {cfg['confidence']}")
+    if cfg["sigma_rule"] not in ("ut", "gh"):
+        raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
+    if cfg["estimator"] == "sample":
+        p, c, t = int(cfg["floors"]), float(cfg["confidence"]), float(cfg["target"])
+        if p < 2 or int(cfg["screen"]) < 1:
+            raise ValueError(f"need floors >= 2 and screen >= 1, got floors {cfg['floors']}, "
+                             f"screen {cfg['screen']}")  # fmt: skip
+        best = (1.0 - c) ** (1.0 / p)  # the exact bound at p of p feasible floors
+        if best < t:
+            raise ValueError(
+                f"target {t:g} is unreachable with {p} floors at confidence {c:g}: even "
+                f"{p}/{p} feasible floors give a lower bound of {best:.3f}; lower --target "
+                "or the confidence, or use more --floors"
+            )
+
+
+def robust_config(cfg: dict) -> dict:
+    """The SA schedule of the robust stage (``robust_*`` entries of ``cfg``)."""
+    keys = ("t_start", "t_end", "step_start", "step_end", "explore_fraction")
+    return dict(cfg, **{k: cfg[f"robust_{k}"] for k in keys})

@@ -1,0 +1,156 @@
+"""The robust run's reports: the CSV tables of a results document (Tabs. 3, 5, 6 and
+the validation), the printed tables (``format_robust_history``, ``format_validation``)
+and the closing ``summary``.  JAX-free.
+"""
+
+from __future__ import annotations
+
+import io
+
+
+def _csv(header, rows) -> str:
+    buf = io.StringIO()
+    buf.write(",".join(header) + "\n")
+    for r in rows:
+        buf.write(",".join("" if v is None else str(v) for v in r) + "\n")
+    return buf.getvalue()
+
+
+def tables(doc: dict) -> dict:
+    """The CSV tables of a results document: name → text."""
+    out = {}
+    det = doc["deterministic"]["history"]
+    out["tab3.csv"] = _csv(
+        ["iteration", "y_d_mm", "x_d_mm", "r_d_deg", "z_h_mm", "n_s"],
+        [[r["iteration"], r["y_d"], r["x_d"], r["r_d"], r["z_h"], r["n_s"]] for r in det],
+    )
+    rob = (doc.get("robust") or {}).get("history", [])
+    out["tab5.csv"] = _csv(
+        ["iteration", "mu_y_d_mm", "sigma_y_d_mm"],
+        [[r["iteration"], r["y_d"], r["sigma_y_d"]] for r in rob],
+    )
+    out["tab6.csv"] = _csv(
+        ["iteration", "mu_x_d_mm", "3sigma_x_d_mm", "mu_r_d_deg", "3sigma_r_d_deg"],
+        [
+            [r["iteration"], r["x_d"], _times3(r["sigma_x_d"]), r["r_d"], _times3(r["sigma_r_d"])]
+            for r in rob
+        ],
+    )
+    rows = []
+    for name, d in doc["validation"]["designs"].items():
+        for k, v in d["outputs"].items():
+            rows.append(
+                [name, k, v["unit"], v["fosm_mean"], v["fosm_std"], v["mc_mean"], v["mc_std"],
+                 v["mc_over_fosm_std"], d["feasible_fraction"]]
+            )  # fmt: skip
+    out["validation.csv"] = _csv(
+        ["design", "output", "unit", "fosm_mean", "fosm_std", "mc_mean", "mc_std",
+         "mc_over_fosm_std", "mc_feasible_fraction"],
+        rows,
+    )  # fmt: skip
+    return out
+
+
+def _times3(v):
+    return None if v is None else round(3 * v, 4)
+
+
+def format_robust_history(history: list) -> str:
+    lines = [
+        "Robust feasible results (Tab. 5 and Tab. 6)",
+        f"{'Run':>5} {'mu_Yd':>8} {'sig_Yd':>7} {'mu_Xd':>8} {'3sig_Xd':>8} {'mu_Rd':>7} "
+        f"{'3sig_Rd':>8}",
+    ]
+    for r in history:
+        lines.append(
+            f"{r['iteration']:5d} {r['y_d']:8.1f} {r['sigma_y_d']:7.2f} {r['x_d']:8.1f} "
+            f"{3 * r['sigma_x_d']:8.2f} {r['r_d']:7.2f} {3 * r['sigma_r_d']:8.2f}"
+        )
+    if not history:
+        lines.append("  (no robust feasible design found)")
+    return "\n".join(lines)
+
+
+def format_validation(v: dict) -> str:
+    lines = [
+        f"Monte Carlo validation ({v['samples']} fresh common floors, seed {v['seed']}) vs FOSM; "
+        "feasible fraction with its exact 95 % interval",
+        f"{'design':14s} {'out':4s} {'unit':4s} {'FOSM mu':>9} {'FOSM sig':>9} {'MC mu':>9} "
+        f"{'MC sig':>9} {'MC/FOSM':>8}",
+    ]
+    for name, d in v["designs"].items():
+        for k, r in d["outputs"].items():
+            ratio = r["mc_over_fosm_std"]
+            lines.append(
+                f"{name:14s} {k:4s} {r['unit']:4s} {_f(r['fosm_mean'])} {_f(r['fosm_std'])} "
+                f"{_f(r['mc_mean'])} {_f(r['mc_std'])} "
+                f"{'-' if ratio is None else f'{ratio:.2f}':>8}"
+            )
+        lines.append(
+            f"{name:14s} MC feasible fraction {d['feasible_fraction']:.3f} "
+            f"{_interval(d.get('feasible_interval_95'))}"
+            f"(standing {d['survived_fraction']:.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
+            f"3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
+        )
+    for n in v["notes"]:
+        lines.append(f"NOTE: {n}")
+    cmp = v.get("robust_vs_deterministic")
+    if cmp:
+        lines.append(
+            "robust vs deterministic optimum: "
+            + ", ".join(f"{k.replace('_', ' ')}: {'yes' if ok else 'NO'}" for k, ok in cmp.items())
+        )
+    return "\n".join(lines)
+
+
+def _interval(iv) -> str:
+    """``[lo, hi] `` of a 95 % interval; empty for documents written before it was recorded."""
+    return "" if not iv else f"[{iv[0]:.3f}, {iv[1]:.3f}] "
+
+
+def _f(v):
+    return f"{'-':>9}" if v is None else f"{v:9.3f}"
+
+
+def summary(doc: dict, walls: dict) -> str:
+    d = doc["deterministic"]["best"]
+    o = d["outcome"]
+    lines = [
+        "Summary",
+        f"  deterministic optimum: Y_d {o['y_d']:.1f} mm, X_d {o['x_d']:.1f} mm, "
+        f"R_d {o['r_d']:.2f} deg, Z_h {o['z_h']:.1f} mm, N_s {o['n_s']}, "
+        f"{'feasible' if d['feasible'] else 'NOT feasible'} "
+        f"(first feasible at iteration {doc['deterministic']['first_feasible_iteration']})",
+    ]
+    rob = doc.get("robust")
+    if rob:
+        b = rob["best"]
+        r = b["outcome"]
+        lines.append(
+            f"  robust optimum: mu_Yd {r['y_d']:.1f} mm (sigma {_s(r['sigma_y_d'])}), "
+            f"mu_Xd {r['x_d']:.1f} mm (3 sigma {_s(r['sigma_x_d'], 3)}), "
+            f"mu_Rd {r['r_d']:.2f} deg (3 sigma {_s(r['sigma_r_d'], 3)}), "
+            f"{'feasible' if b['feasible'] else 'NOT feasible'}"
+        )
+    engines = stage_engines(doc)
+    if engines:
+        lines.append("  engines: " + ", ".join(f"{k} {v}" for k, v in engines.items()))
+    lines.append("  wall time: " + ", ".join(f"{k[:-2]} {v:.0f} s" for k, v in walls.items()))
+    return "\n".join(lines)
+
+
+def stage_engines(doc: dict) -> dict:
+    """The engine each stage of a results document ran in ("jax": MJX, "c": C MuJoCo), as
+    recorded (stage -> engine; empty for documents written before it was recorded)."""
+    out = {}
+    for stage in ("deterministic", "robust"):
+        sec = doc.get(stage) or {}
+        if "engine" in sec:
+            out[stage] = sec["engine"]
+    for part, engine in ((doc.get("validation") or {}).get("engine") or {}).items():
+        out[f"validation {part.replace('_', ' ')}"] = engine
+    return out
+
+
+def _s(v, k=1):
+    return "inf" if v is None else f"{k * v:.2f}"

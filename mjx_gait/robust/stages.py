@@ -1,0 +1,124 @@
+"""The pipeline (paper Fig. 1): the deterministic search, the robust search if that found a
+feasible design, then the validation of both final designs (docs/robust.md "The pipeline").
+
+The value-only work — the deterministic stage, a ``sample`` or ``sigma`` robust stage and
+the validation's Monte Carlo — runs on the value evaluator, MJX or C MuJoCo; FOSM (the
+``fosm`` robust stage, the validation's FOSM column) needs ``jax.jacfwd`` and runs in MJX on
+an evaluator built only when it is needed.  ``results.json`` records each stage's engine.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from mjx_gait import results as res
+from mjx_gait import search
+from mjx_gait.robust.defaults import robust_config
+from mjx_gait.robust.objectives import estimator_record, stage_objective
+from mjx_gait.robust.report import format_robust_history
+from mjx_gait.robust.validation import validate
+
+
+def pipeline(
+    evaluate, start, cfg: dict, *, progress: bool = True, checkpoint_every: int = 25,
+    saver=None, resume=None, echo=None, mc_evaluate=None, fosm_evaluate=None,
+) -> tuple[dict, dict]:  # fmt: skip
+    """Deterministic search, robust search if it found a feasible design, then validation
+    (paper Fig. 1); returns (the results document, wall times [s]).
+
+    ``evaluate``: the value evaluator (``engine.Evaluator``, MJX or C MuJoCo) of the
+    deterministic stage, a sample or sigma robust stage and the Monte Carlo.
+    ``fosm_evaluate``: an evaluator that gives Jacobians (MJX), or a callable of no
+    arguments that builds one (called at most once, only when FOSM runs: the ``fosm``
+    robust stage and the validation's FOSM column); default ``evaluate`` when it gives
+    Jacobians (a ``ValueError`` otherwise).  ``mc_evaluate``: the Monte Carlo's evaluator
+    (default ``evaluate``).
+    ``cfg``: a full config (``config(...)``); ``start``: (4, 5) design [deg].
+    ``saver(stage, det_doc)`` returns the ``checkpoint`` callable of ``search.run``
+    for a stage; ``resume``: (checkpoint meta, snapshot) to continue; ``echo``: a
+    callable given each stage's table as it comes (e.g. ``print``; None: silent).
+    ``progress``: as ``search.run``'s.  The command writes the files; notebooks call this
+    directly.
+    """
+    echo = echo or (lambda text: None)
+    from mjx_gait.objective import deterministic_objective
+
+    built = []
+
+    def jacobian_evaluator():
+        if not built:
+            ev = fosm_evaluate
+            if ev is None:
+                ev = evaluate
+            elif not hasattr(ev, "gives_jacobians"):
+                ev = ev()  # a factory: build the MJX evaluator now
+            if not ev.gives_jacobians:
+                raise ValueError(
+                    f"FOSM needs an evaluator that gives Jacobians (MJX); the {ev.engine!r} "
+                    "evaluator gives values only: pass fosm_evaluate="
+                )
+            built.append(ev)
+        return built[0]
+
+    t0 = time.perf_counter()
+    walls = {}
+    meta0, snap0 = resume if resume else (None, None)
+    det = meta0.get("deterministic") if meta0 else None
+
+    def checkpoint(stage, det_doc=None):
+        return None if saver is None else saver(stage, det_doc)
+
+    common = dict(method=cfg["method"], progress=progress, checkpoint_every=checkpoint_every)
+    if det is None:
+        det = search.run(
+            deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), start,
+            iterations=cfg["iterations"], seed=cfg["seed"], config=cfg,
+            label="deterministic " + cfg["method"].upper(),
+            checkpoint=checkpoint("deterministic"), resume=snap0, **common,
+        )  # fmt: skip
+        det["engine"] = evaluate.engine
+        snap0 = None
+    walls["deterministic_s"] = round(time.perf_counter() - t0, 2)
+    echo(search.format_history(det["history"]))
+    rob = None
+    if det["best"]["feasible"]:
+        t1 = time.perf_counter()
+        rob_ev = jacobian_evaluator() if cfg["estimator"] == "fosm" else evaluate
+        rob = search.run(
+            stage_objective(rob_ev, cfg), np.asarray(det["best"]["design"]),
+            iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
+            config=robust_config(cfg), label="robust " + cfg["robust_method"].upper(),
+            checkpoint=checkpoint("robust", det), resume=snap0,
+            **dict(common, method=cfg["robust_method"]),
+        )  # fmt: skip
+        rob.update(estimator_record(cfg), engine=rob_ev.engine)
+        walls["robust_s"] = round(time.perf_counter() - t1, 2)
+        echo(format_robust_history(rob["history"]))
+    else:
+        echo("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
+    doc = {
+        "schema_version": res.SCHEMA_VERSION,
+        "kind": "robust",
+        "config": cfg,
+        "seed": cfg["seed"],
+        "versions": res.versions(),
+        "start": {"design": res.design_list(start)},
+        "deterministic": det,
+        "robust": rob,
+    }
+    t2 = time.perf_counter()
+    doc["validation"] = validate(validated_designs(doc), jacobian_evaluator(), cfg,
+                                 mc_evaluate or evaluate)  # fmt: skip
+    walls["validation_s"] = round(time.perf_counter() - t2, 2)
+    walls["wall_s"] = round(time.perf_counter() - t0, 2)
+    return doc, walls
+
+
+def validated_designs(doc: dict) -> dict:
+    """The designs the validation compares (name -> (4, 5) list [deg]): the deterministic
+    best, and the robust best where ``results.robust_feasible_best`` gives one."""
+    rob = res.robust_feasible_best(doc)
+    det = {"deterministic": doc["deterministic"]["best"]["design"]}
+    return det if rob is None else {**det, "robust": rob["design"]}
