@@ -21,10 +21,12 @@ on CPU, agreeing with MJX within the tests' 2 mm / 0.5 deg), so the study finish
 than its budget suggests; their MJX-equivalent wall time is what the table compares.
 
 Every best design is then validated on the same ``--floors`` fresh floors (1024 by default)
-from the pipeline's validation stream (``robust.VALIDATION_STREAM``), which no estimator
-ever sees, in C MuJoCo: feasible fraction with its Wilson 95 % interval, mean Y_d, 3σ of
-X_d and R_d.  Prints a line per estimator and a Markdown table; ``--json`` ends with one
-JSON line; each run's document goes to ``--out``.
+from the studies' and tuning's stream (``robust.TUNING_STREAM``), which no estimator ever
+sees, in C MuJoCo: feasible fraction with its exact (Clopper–Pearson) 95 % interval, mean
+Y_d, 3σ of X_d and R_d.  The pipeline's own validation stream (``robust.VALIDATION_STREAM``)
+is left unseen by this and every other choice of settings.  Prints a line per estimator
+and a Markdown table; ``--json`` ends with one JSON line; each run's document goes to
+``--out``.
 """
 
 from __future__ import annotations
@@ -136,15 +138,16 @@ def main(argv=None) -> int:
         )
     designs = np.stack([np.asarray(r["best"]["design"]) for r in runs] + [np.asarray(start)])
     c_ev = values if args.engine == "c" else make_evaluator(engine="c", early_stop=True)
-    seed = robust.floor_seed(robust.VALIDATION_STREAM, 2024)
+    # a study is a choice of settings: it validates on the tuning stream, never on the
+    # pipeline's validation stream
+    seed = robust.floor_seed(robust.TUNING_STREAM, 2024)
     mc = unc.monte_carlo(designs, args.floors, [0.1, 0.1], [0.01, 0.01], seed, evaluator=c_ev)
-    n = len(mc.samples)
+    n = int(mc.values.y_d.shape[1])  # floors per design (MonteCarlo or Estimate)
     names = [r["estimator"] for r in runs] + ["deterministic start"]
     rows = []
     for i, name in enumerate(names):
         k = int(round(mc.feasible_fraction[i] * n))
-        lo = float(unc.wilson_lower(k, n, 0.975))
-        hi = float(1 - unc.wilson_lower(n - k, n, 0.975))
+        lo, hi = (float(v) for v in unc.exact_interval(k, n, 0.95))
         row = {"design": name, "feasible": round(float(mc.feasible_fraction[i]), 4),
                "interval_95": [round(lo, 4), round(hi, 4)],
                "standing": round(float(mc.survived_fraction[i]), 4),
@@ -161,6 +164,7 @@ def main(argv=None) -> int:
         rows.append(row)
     doc = {"kind": "estimator-study", "start": source, "seed": args.seed,
            "budget_s": args.budget_s, "validation_floors": n, "validation_seed": seed,
+           "validation_stream": "tuning",
            "versions": res.versions(), "runs": runs, "table": rows}  # fmt: skip
     res.write_json_atomic(os.path.join(args.out, f"seed{args.seed}.json"), doc)
     print(f"\nFrom {source}; budget {args.budget_s:.0f} s of MJX time each; validation on {n} "
