@@ -15,6 +15,7 @@ program store and the compilation cache are shared on disk).
 """
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -104,8 +105,11 @@ def ev64_short():
 
 
 # ``python -m mjx_gait.robust`` with a tiny budget: shared by the CLI and reliability tests
+# from the committed seed-0 robust optimum (its results file), so that the robust stage
+# has a robust-feasible design and the tests' feasible branches run
+ROBUST_START = str(Path(__file__).parents[1] / "docs" / "robust-sample-seed0" / "results.json")
 ROBUST_TINY = ["--quick", "--method", "sa", "--iterations", "2", "--robust-iterations", "4",
-               "--mc-samples", "4", "--checkpoint-every", "1"]  # fmt: skip
+               "--mc-samples", "4", "--checkpoint-every", "1", "--start", ROBUST_START]  # fmt: skip
 
 
 def run_module(module, *args, figures=False, **kw):

@@ -8,6 +8,7 @@ import pytest
 from conftest import run_module
 
 from mjx_gait import results as res
+from mjx_gait import uncertainty as unc
 
 
 def run_cli(*args):
@@ -34,7 +35,12 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     # the estimator, P and the floor seeds are recorded (--quick: 8 floors, renewed every 5)
     r = doc["robust"]
     assert r["estimator"] == "sample" and r["floors"] == 8 and r["screen"] == 4
-    assert len(r["floor_seeds"]) == 1 and r["target"] == 0.95  # 4 iterations: one set
+    assert len(r["floor_seeds"]) == 1  # 4 iterations: one set
+    assert (r["target"], r["confidence"], r["bound"]) == (0.8, 0.8, "exact")  # reachable: 8/8
+    # the tiny run starts from a robust-feasible design: the feasible branches below run
+    assert rob["feasible"] and rob["outcome"]["floors"] == 8
+    assert rob["outcome"]["feasible_lower"] == pytest.approx(0.2 ** (1 / 8), abs=1e-4)
+    assert (doc["deterministic"]["engine"], r["engine"]) == ("jax", "jax")
     assert {"feasible_fraction", "feasible_lower", "floors"} <= set(rob["outcome"])
     v = doc["validation"]
     assert v["samples"] == 4 and v["floor_seed"] not in r["floor_seeds"]
@@ -42,7 +48,12 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     assert 0.0 <= lo <= v["designs"]["deterministic"]["feasible_fraction"] <= hi <= 1.0
     row = v["designs"]["deterministic"]["outputs"]["y_d"]
     assert {"fosm_mean", "fosm_std", "mc_mean", "mc_std", "mc_over_fosm_std"} <= set(row)
-    assert 0.0 <= v["designs"]["deterministic"]["feasible_fraction"] <= 1.0
+    # the interval is the exact one of k of 4 floors (k = 0..4: each end a beta quantile)
+    k = round(v["designs"]["deterministic"]["feasible_fraction"] * 4)
+    want = [round(float(x), 4) for x in unc.exact_interval(k, 4, 0.95)]
+    assert v["designs"]["deterministic"]["feasible_interval_95"] == want
+    assert v["engine"] == {"fosm": "jax", "monte_carlo": "jax"}
+    assert set(v["designs"]) == {"deterministic", "robust"}
     for name in ("tab3.csv", "tab5.csv", "tab6.csv", "validation.csv"):
         rows = list(csv.reader((out / name).open()))
         assert rows and rows[0][0] in ("iteration", "design")
@@ -61,9 +72,7 @@ def test_pipeline_leaves_the_figures(tiny_run):
     assert "figure not written" not in proc.stderr, proc.stderr
     doc = json.loads((out / "results.json").read_text())
     expected = set(plots.FIGURE_FILES) | {"sweep_friction.png", "sweep_restitution.png"}
-    if not doc["robust"]["best"]["feasible"]:  # tiny budget: no robust design to compare
-        expected -= {f"fig{13 + i:02d}_gf{i + 1}.png" for i in range(4)}
-        expected -= {"fig17_knee_ankle.png"}
+    assert doc["robust"]["best"]["feasible"]  # so the robust figures (13-17) are expected
     pngs = {p.name for p in out.glob("*.png")}
     assert pngs == expected, proc.stderr
     for name in pngs:
@@ -81,12 +90,10 @@ def test_robust_results_design_reads_back(tiny_run):
     doc = json.loads((out / "results.json").read_text())
     d, source = res.read_design_from(str(out / "results.json"))
     rob = doc["robust"]["best"]
-    if rob["feasible"]:  # the robust best only where it is feasible, else the deterministic
-        np.testing.assert_allclose(d, rob["design"])
-        assert "robust best" in source
-    else:
-        np.testing.assert_allclose(d, doc["deterministic"]["best"]["design"])
-        assert "deterministic best" in source
+    assert rob["feasible"]  # the robust best where it is feasible (else the deterministic)
+    np.testing.assert_allclose(d, rob["design"])
+    assert "robust best" in source
+    assert res.final_best(doc) is doc["robust"]["best"]
 
 
 def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
@@ -116,3 +123,94 @@ def test_bad_estimator_options_get_one_line(tmp_path, args, message):
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "x" / "results.json").exists()
+
+
+def _toy_rollout(design, u):
+    """Linear in the floor (no MJX compile): the stand-in of the MJX evaluator for FOSM."""
+    import jax.numpy as jnp
+
+    from mjx_gait.outcome import Outcome
+
+    v = jnp.array([100.0, 1.0, 0.5, 215.0]) + jnp.array([30.0, -4.0, 2.0, 0.1]) * u[0]
+    return Outcome(v[0], v[1], v[2], v[3], jnp.array(240, jnp.int32))
+
+
+@pytest.mark.parametrize("estimator", ["sample", "fosm"])
+def test_engine_c_runs_every_value_stage_in_c_and_fosm_in_mjx(estimator):
+    """``--engine c``: the deterministic stage, a sample robust stage and the Monte Carlo on
+    the C evaluator (0.2 s horizon here), FOSM (the fosm robust stage, the validation's FOSM
+    column) on an MJX evaluator built only when asked for; results.json records each."""
+    import mjx_gait as mg
+    from mjx_gait import robust
+    from mjx_gait.rollout import FLOOR
+
+    evc = mg.make_evaluator(engine="c", n_output_steps=10, early_stop=True)
+    built = []
+
+    def fosm_evaluator():
+        built.append(mg.Evaluator.from_rollout(_toy_rollout, params=FLOOR, n_output_steps=10))
+        return built[-1]
+
+    cfg = robust.config(quick=True, method="sa", iterations=2, robust_iterations=2,
+                        mc_samples=4, estimator=estimator)  # fmt: skip
+    start = mg.PRESETS["mjx-sa0"]
+    doc, _ = robust.pipeline(evc, start, cfg, progress=False, fosm_evaluate=fosm_evaluator)
+    evc.close()
+    assert len(built) == 1  # built once, for the FOSM parts only
+    assert doc["deterministic"]["best"]["feasible"]  # 0.2 s: mjx-sa0 stands
+    assert doc["deterministic"]["engine"] == "c"
+    assert doc["robust"]["engine"] == ("c" if estimator == "sample" else "jax")
+    assert doc["validation"]["engine"] == {"fosm": "jax", "monte_carlo": "c"}
+    assert robust.stage_engines(doc)["validation monte carlo"] == "c"
+    if estimator == "sample":
+        assert doc["robust"]["best"]["outcome"]["floors"] == 8
+
+
+_CLI_ENGINE_C = """
+import sys
+import mjx_gait.evaluator as E
+from mjx_gait.rollout import FLOOR
+from test_robust_cli import _toy_rollout
+
+real = E.make_evaluator
+def make_evaluator(model=None, **kw):  # MJX -> the analytic stand-in (no compile); C as is
+    if kw.get("engine", "jax") == "c":
+        return real(model, **kw)
+    print("built the MJX evaluator")
+    return E.Evaluator.from_rollout(_toy_rollout, params=FLOOR)
+E.make_evaluator = make_evaluator
+from mjx_gait.cli import robust
+sys.exit(robust.main(sys.argv[1:]))
+"""
+
+
+def test_the_command_with_engine_c_records_its_engines(tmp_path):
+    """``python -m mjx_gait.robust --engine c`` (its main, with the MJX evaluator replaced
+    by an analytic stand-in): C for the value stages, MJX built once, for FOSM."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    proc = subprocess.run(
+        [sys.executable, "-c", _CLI_ENGINE_C, "--engine", "c", "--quick", "--method", "sa",
+         "--iterations", "2", "--robust-iterations", "2", "--mc-samples", "4", "--no-progress",
+         "--no-figures", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("built the MJX evaluator") == 1
+    doc = json.loads((tmp_path / "results.json").read_text())
+    assert (doc["deterministic"]["engine"], doc["robust"]["engine"]) == ("c", "c")
+    assert doc["validation"]["engine"] == {"fosm": "jax", "monte_carlo": "c"}
+    assert "engines: deterministic c, robust c" in proc.stdout
+
+
+def test_a_values_only_evaluator_without_a_fosm_one_is_refused_before_any_stage():
+    import mjx_gait as mg
+    from mjx_gait import robust
+
+    evc = mg.make_evaluator(engine="c", n_output_steps=10)
+    cfg = robust.config(quick=True, method="sa", iterations=1, robust_iterations=1)
+    with pytest.raises(ValueError, match="'c' evaluator gives values only: pass fosm_evaluate="):
+        robust.pipeline(evc, mg.PRESETS["mjx-sa0"], cfg, progress=False)
+    evc.close()

@@ -45,20 +45,21 @@ def pipeline(
     echo = echo or (lambda text: None)
     from mjx_gait.objective import deterministic_objective
 
+    if fosm_evaluate is None and not evaluate.gives_jacobians:
+        raise ValueError(
+            f"the {evaluate.engine!r} evaluator gives values only: pass fosm_evaluate= (an MJX "
+            "evaluator or a function that builds one) for FOSM"
+        )
     built = []
 
     def jacobian_evaluator():
         if not built:
-            ev = fosm_evaluate
-            if ev is None:
-                ev = evaluate
-            elif not hasattr(ev, "gives_jacobians"):
+            ev = evaluate if fosm_evaluate is None else fosm_evaluate
+            if not hasattr(ev, "gives_jacobians"):
                 ev = ev()  # a factory: build the MJX evaluator now
             if not ev.gives_jacobians:
-                raise ValueError(
-                    f"FOSM needs an evaluator that gives Jacobians (MJX); the {ev.engine!r} "
-                    "evaluator gives values only: pass fosm_evaluate="
-                )
+                raise ValueError(f"fosm_evaluate= must give Jacobians (MJX), got the {ev.engine!r} "
+                                 "evaluator")  # fmt: skip
             built.append(ev)
         return built[0]
 
