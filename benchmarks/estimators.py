@@ -142,7 +142,7 @@ def main(argv=None) -> int:
     # pipeline's validation stream
     seed = robust.floor_seed(robust.TUNING_STREAM, 2024)
     mc = unc.monte_carlo(designs, args.floors, [0.1, 0.1], [0.01, 0.01], seed, evaluator=c_ev)
-    n = int(mc.values.y_d.shape[1])  # floors per design (MonteCarlo or Estimate)
+    n = int(mc.values.y_d.shape[1])  # floors per design
     names = [r["estimator"] for r in runs] + ["deterministic start"]
     rows = []
     for i, name in enumerate(names):
@@ -150,7 +150,7 @@ def main(argv=None) -> int:
         lo, hi = (float(v) for v in unc.exact_interval(k, n, 0.95))
         row = {"design": name, "feasible": round(float(mc.feasible_fraction[i]), 4),
                "interval_95": [round(lo, 4), round(hi, 4)],
-               "standing": round(float(mc.survived_fraction[i]), 4),
+               "standing": round(float(mc.standing_fraction[i]), 4),
                "mean_y_d_mm": round(float(mc.mean.y_d[i]), 1),
                "three_sigma_x_d_mm": round(3 * float(mc.std.x_d[i]), 2),
                "three_sigma_r_d_deg": round(3 * float(mc.std.r_d[i]), 2),

@@ -277,7 +277,7 @@ def test_robust_validation_runs_its_monte_carlo_on_the_c_engine(evc_short):
         rows = v["designs"][name]["outputs"]
         assert rows["y_d"]["mc_mean"] == round(float(mc.mean.y_d[i]), 4)
         assert rows["y_d"]["fosm_mean"] == round(float(_toy_rollout(x[i], cfg["mean"]).y_d), 4)
-        assert v["designs"][name]["survived_fraction"] == round(float(mc.survived_fraction[i]), 4)
+        assert v["designs"][name]["standing_fraction"] == round(float(mc.standing_fraction[i]), 4)
     assert v["samples"] == 6
 
 
@@ -356,9 +356,7 @@ GAIN_MASS_ENVS = [(0.85, 1.0), (1.15, 1.0), (1.0, 0.9), (1.0, 1.1)]  # (kp facto
 def test_servo_gain_and_torso_mass_agree_in_mjx_and_c(c_grid):
     """The non-floor parameters from their one definition: 3 designs x 4 (servo gain,
     torso mass) rows on the nominal floor give the same N_s in MJX and C and outputs
-    within this file's tolerances, while each row moves Y_d (C) by more than them.
-    Measured on 2026-12-17: max |Δ| 0.06 mm (Y_d), 0.09 mm (X_d), 0.08° (R_d); the rows
-    move Y_d by 4.2-16.9 mm."""
+    within this file's tolerances, while each row moves Y_d (C) by more than them."""
     m = mg.load_model()
     mass = torso_mass(m)
     params = FLOOR + (SERVO_GAIN, mass)

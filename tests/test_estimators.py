@@ -123,20 +123,6 @@ def test_a_step_response_gives_the_normal_cdf_as_the_feasible_fraction():
 # ------------------------------------------------------------- the bound and the floors
 
 
-@pytest.mark.parametrize("k,n", [(64, 64), (60, 64), (16, 16), (0, 10), (5, 9), (1010, 1024)])
-@pytest.mark.parametrize("confidence", [0.95, 0.975])
-def test_the_wilson_lower_bound_is_scipys(k, n, confidence):
-    want = binomtest(k, n).proportion_ci(2 * confidence - 1, method="wilson").low
-    assert unc.wilson_lower(k, n, confidence) == pytest.approx(want, abs=1e-12)
-
-
-def test_the_wilson_bound_refuses_impossible_counts():
-    with pytest.raises(ValueError, match="0 <= k <= n"):
-        unc.wilson_lower(5, 4)
-    with pytest.raises(ValueError, match="confidence"):
-        unc.wilson_lower(1, 4, 1.0)
-
-
 def test_qmc_floors_are_normal_deterministic_and_truncated():
     u = unc.qmc_floors(1024, [U0, 0.1], [SIG, SIG], seed=7, params=FLOOR)
     assert u.shape == (1024, 2)
@@ -429,7 +415,8 @@ def test_the_chance_constraints_confidence_is_what_it_says(quick):
     assert passes[-1]  # reachable: p of p feasible floors pass
     assert binom.pmf(k[passes], p, target).sum() <= 1 - conf
     k32 = np.arange(33)
-    old = unc.wilson_lower(k32, 32, 0.9) >= 0.95
+    wilson = [binomtest(int(j), 32).proportion_ci(0.8, method="wilson").low for j in k32]
+    old = np.asarray(wilson) >= 0.95  # Wilson's one-sided 90 % bound (two-sided 80 %)
     assert binom.pmf(k32[old], 32, 0.95).sum() > 0.1  # what Wilson at "90 %" gave
 
 

@@ -117,6 +117,37 @@ CONFIG_OPTIONS = ("iterations", "seed", "method", "replicas", "start", "friction
                   "restitution", "xml", "engine")  # fmt: skip
 
 
+#: the options of the deterministic search's extension (docs/annealing.md "When a run
+#: finds no walker"), part of the config of ``sa`` and of ``robust``'s deterministic stage
+EXTENSION_OPTIONS = ("extra_rounds", "extra_start")
+
+
+def add_extension_args(p: argparse.ArgumentParser) -> None:
+    """``--extra-rounds`` and ``--extra-start``: what a search that ends with no walker does."""
+    from mjx_gait.search import ALGORITHM_DEFAULTS, EXTRA_STARTS
+
+    p.add_argument(
+        "--extra-rounds", type=nonnegative_int, default=None,
+        help="when the (deterministic) search ends with no feasible design: at most this many "
+        "further rounds of the same method and iterations, stopping at the first that finds "
+        f"one (default {ALGORITHM_DEFAULTS['extra_rounds']}; 0: none)",
+    )  # fmt: skip
+    p.add_argument(
+        "--extra-start", choices=EXTRA_STARTS, default=None,
+        help="where each extra round starts: start (the start design, a new seed; the "
+        "default) or fresh (a uniform draw over the bounds)",
+    )  # fmt: skip
+
+
+def extension_line(x: dict) -> str:
+    """One line on a search's extension (``search.run_until_feasible``'s ``"extension"``)."""
+    return (
+        f"extension: {x['rounds']} extra round(s) of {x['budget_rounds']} allowed, "
+        f"{x['iterations']} iterations, {x['rollouts']} rollouts: "
+        + ("found a feasible design" if x["found"] else "no feasible design found")
+    )
+
+
 def add_run_args(p: argparse.ArgumentParser, engine_help: str | None = None) -> None:
     """The options shared by ``python -m mjx_gait.sa`` and ``.robust``."""
     from mjx_gait.search import ALGORITHM_DEFAULTS as DEFAULTS

@@ -9,11 +9,14 @@ robust search on sampled floors with a chance constraint, and the Monte Carlo va
                               [--floors 32] [--target 0.95] [--confidence 0.8]
                               [--mc-samples 1024] [--weights default|paper-eq28]
                               [--sigma 0.01,0.01] [--friction 0.1] [--restitution 0.1]
-                              [--xml FILE] [--engine jax|c] [--checkpoint-every 25]
+                              [--xml FILE] [--engine jax|c] [--extra-rounds 2]
+                              [--extra-start start|fresh] [--checkpoint-every 25]
                               [--resume DIR] [--no-progress] [--no-figures] [--video]
 
 The defaults: ``restarts`` (K = 16, 103 iterations) from ``paper-initial``; then, if it
-found a feasible design, 200 iterations of the robust SA with the ``sample`` estimator
+found a feasible design (else up to ``--extra-rounds`` further rounds of it, stopping at
+the first that finds one; ``results.json`` records them under ``deterministic.extension``),
+200 iterations of the robust SA with the ``sample`` estimator
 (32 floors per proposal; robust-feasible: the paper's 3σ bands and the exact 80 % lower
 bound of P(feasible) ≥ 0.95, i.e. all 32 floors feasible); then both final designs on 1024
 fresh floors.  ``--robust-iterations`` defaults by estimator: 200 (sample), 400 (sigma),
@@ -41,9 +44,12 @@ import sys
 from mjx_gait import robust, search
 from mjx_gait.cli import (
     CONFIG_OPTIONS,
+    EXTENSION_OPTIONS,
     ArgParser,
+    add_extension_args,
     add_run_args,
     describe,
+    extension_line,
     fail,
     finish,
     given_options,
@@ -58,8 +64,10 @@ from mjx_gait.cli import (
 
 PROG = "python -m mjx_gait.robust"
 KIND = "robust"
-ROBUST_OPTIONS = CONFIG_OPTIONS + ("robust_iterations", "mc_samples", "weights", "sigma",
-                                   "estimator", "floors", "target", "confidence")  # fmt: skip
+ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
+    "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
+    "confidence",
+)  # fmt: skip
 
 
 def probability(text: str) -> float:
@@ -127,6 +135,7 @@ def parse_args(argv):
         "float64); FOSM (--estimator fosm, the validation's FOSM column) always runs in "
         "MJX; results.json records each stage's engine",
     )  # fmt: skip
+    add_extension_args(p)
     args = p.parse_args(argv)
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
         p.error("--replicas must be >= 2 for --method pt")
@@ -191,6 +200,8 @@ def main(argv=None) -> int:
     for name, text in robust.tables(doc).items():
         res.write_text_atomic(os.path.join(out_dir, name), text)
     finish(out_dir, doc, {**walls, **layout, "resumed_stage": meta0["stage"] if meta0 else None})
+    if doc["deterministic"]["extension"]["rounds"]:
+        print(extension_line(doc["deterministic"]["extension"]))
     print(robust.format_validation(doc["validation"]))
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")

@@ -42,15 +42,16 @@ from mjx_gait import search
 from mjx_gait.checkpoint import save_snapshot, snapshot_from
 from mjx_gait.cli import (
     CONFIG_OPTIONS,
+    EXTENSION_OPTIONS,
     ArgParser,
+    add_extension_args,
     add_run_args,
     describe,
+    extension_line,
     fail,
     finish,
     given_options,
     interrupted_message,
-    load_design,
-    nonnegative_int,
     prepare,
     resolve,
     start_evaluator,
@@ -64,25 +65,14 @@ KIND = "sa"
 #: the sa command's config: the search algorithm's settings and the command settings
 DEFAULTS = {**search.ALGORITHM_DEFAULTS, **RUN_DEFAULTS}
 #: the config options of sa: the shared ones and the extension's budget
-OPTIONS = CONFIG_OPTIONS + ("extra_rounds", "extra_start")
+OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS
 
 
 def parse_args(argv):
     p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument("--out", default=None, help="output folder (default runs/sa)")
     add_run_args(p)
-    d = search.ALGORITHM_DEFAULTS
-    p.add_argument(
-        "--extra-rounds", type=nonnegative_int, default=None,
-        help="when the run ends with no feasible design: at most this many further rounds "
-        "of the same method and iterations, stopping at the first that finds one (default "
-        f"{d['extra_rounds']}; 0: none)",
-    )  # fmt: skip
-    p.add_argument(
-        "--extra-start", choices=search.EXTRA_STARTS, default=None,
-        help="where each extra round starts: start (the start design, a new seed; the "
-        "default) or fresh (a uniform draw over the bounds)",
-    )  # fmt: skip
+    add_extension_args(p)
     args = p.parse_args(argv)
     if args.method == "pt" and args.replicas is not None and args.replicas < 2:
         p.error("--replicas must be >= 2 for --method pt")
@@ -155,13 +145,8 @@ def main(argv=None) -> int:
         f" (iteration {b['iteration']}); first feasible at {out['first_feasible_iteration']}; "
         f"{out['rollouts']} rollouts in {wall:.0f} s"
     )
-    x = out["extension"]
-    if x["rounds"]:
-        print(
-            f"extension: {x['rounds']} extra round(s) of {x['budget_rounds']} allowed, "
-            f"{x['iterations']} iterations, {x['rollouts']} rollouts: "
-            + ("found a feasible design" if x["found"] else "no feasible design found")
-        )
+    if out["extension"]["rounds"]:
+        print(extension_line(out["extension"]))
     print(f"wrote {os.path.join(out_dir, 'results.json')}")
     write_extras(args, doc, out_dir, model, b, floor, PROG)
     return 0

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjx_gait import search
+from mjx_gait.settings import RUN_DEFAULTS
 
 ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators (docs/robust.md)
 
@@ -81,9 +82,8 @@ def config(quick: bool = False, *, complete: bool = True, **overrides) -> dict:
     with ``overrides`` (iterations=, robust_iterations=, mc_samples=, start=, seed=,
     mean=, sigma=, weights=, method=, estimator=, floors=, target=, ...);
     ``complete=False`` leaves iteration counts that are None to ``complete_config``."""
-    # the lead merges search.DEFAULTS' command settings (xml, engine, start, friction,
-    # restitution) from the new settings module here: this one line
-    cfg = dict(search.DEFAULTS, **DEFAULTS)
+    # the search algorithm's settings, the command settings, then the robust run's own
+    cfg = {**search.ALGORITHM_DEFAULTS, **RUN_DEFAULTS, **DEFAULTS}
     if quick:
         cfg.update(QUICK)
     unknown = set(overrides) - set(cfg) - {"quick"}

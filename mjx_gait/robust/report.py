@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import io
 
+from mjx_gait.tables import ROBUST_COLUMNS, format_table
+
 
 def _csv(header, rows) -> str:
     buf = io.StringIO()
@@ -56,19 +58,9 @@ def _times3(v):
 
 
 def format_robust_history(history: list) -> str:
-    lines = [
-        "Robust feasible results (Tab. 5 and Tab. 6)",
-        f"{'Run':>5} {'mu_Yd':>8} {'sig_Yd':>7} {'mu_Xd':>8} {'3sig_Xd':>8} {'mu_Rd':>7} "
-        f"{'3sig_Rd':>8}",
-    ]
-    for r in history:
-        lines.append(
-            f"{r['iteration']:5d} {r['y_d']:8.1f} {r['sigma_y_d']:7.2f} {r['x_d']:8.1f} "
-            f"{3 * r['sigma_x_d']:8.2f} {r['r_d']:7.2f} {3 * r['sigma_r_d']:8.2f}"
-        )
-    if not history:
-        lines.append("  (no robust feasible design found)")
-    return "\n".join(lines)
+    """Tabs. 5 and 6: the robust stage's feasible-improvement rows (``tables.format_table``)."""
+    return format_table("Robust feasible results (Tab. 5 and Tab. 6)", ROBUST_COLUMNS, history,
+                        empty="(no robust feasible design found)")  # fmt: skip
 
 
 def format_validation(v: dict) -> str:
@@ -89,7 +81,7 @@ def format_validation(v: dict) -> str:
         lines.append(
             f"{name:14s} MC feasible fraction {d['feasible_fraction']:.3f} "
             f"{_interval(d.get('feasible_interval_95'))}"
-            f"(standing {d['survived_fraction']:.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
+            f"(standing {d['standing_fraction']:.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
             f"3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
         )
     for n in v["notes"]:

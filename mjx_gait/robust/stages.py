@@ -25,8 +25,9 @@ def pipeline(
     evaluate, start, cfg: dict, *, progress: bool = True, checkpoint_every: int = 25,
     saver=None, resume=None, echo=None, mc_evaluate=None, fosm_evaluate=None,
 ) -> tuple[dict, dict]:  # fmt: skip
-    """Deterministic search, robust search if it found a feasible design, then validation
-    (paper Fig. 1); returns (the results document, wall times [s]).
+    """Deterministic search (extended by ``search.run_until_feasible`` when it ends with no
+    walker: ``cfg["extra_rounds"]``), robust search if it found a feasible design, then
+    validation (paper Fig. 1); returns (the results document, wall times [s]).
 
     ``evaluate``: the value evaluator (``engine.Evaluator``, MJX or C MuJoCo) of the
     deterministic stage, a sample or sigma robust stage and the Monte Carlo.
@@ -73,11 +74,11 @@ def pipeline(
 
     common = dict(method=cfg["method"], progress=progress, checkpoint_every=checkpoint_every)
     if det is None:
-        det = search.run(
+        det = search.run_until_feasible(
             deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), start,
             iterations=cfg["iterations"], seed=cfg["seed"], config=cfg,
             label="deterministic " + cfg["method"].upper(),
-            checkpoint=checkpoint("deterministic"), resume=snap0, **common,
+            checkpoint=checkpoint("deterministic"), resume=snap0, announce=echo, **common,
         )  # fmt: skip
         det["engine"] = evaluate.engine
         snap0 = None

@@ -32,8 +32,7 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
     mc = unc.monte_carlo(
         x, cfg["mc_samples"], cfg["mean"], cfg["sigma"], fseed, evaluator=mc_ev,
     )  # fmt: skip
-    # the one line to change when monte_carlo returns an Estimate: .standing_fraction
-    standing = np.asarray(mc.survived_fraction)
+    standing = np.asarray(mc.standing_fraction)
     n_mc = int(np.asarray(mc.values.y_d).shape[1])  # floors per design
     result = {"samples": int(cfg["mc_samples"]), "seed": int(cfg["mc_seed"]),
               "floor_seed": fseed, "engine": {"fosm": evaluate.engine,
@@ -67,7 +66,7 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
             "fosm_n_s": int(fo.n_s[i]),
             "feasible_fraction": round(float(mc.feasible_fraction[i]), 4),
             "feasible_interval_95": [round(float(lo), 4), round(float(hi), 4)],  # exact
-            "survived_fraction": round(float(standing[i]), 4),
+            "standing_fraction": round(float(standing[i]), 4),
             "mc_3sigma_x_d": round(3 * float(mc.std.x_d[i]), 4),
             "mc_3sigma_r_d": round(3 * float(mc.std.r_d[i]), 4),
         }
