@@ -116,7 +116,8 @@ json.dump({"devices": ev.n_devices, "chunk": ev.chunk, "batch": len(d),
 def test_values_program_at_its_full_chunk_on_two_devices_completes(tmp_path):
     """The values programs run ``CPU_CHUNK`` (32) rows per device, above the 16 at which
     the joint ``jacfwd`` program stalls on 2 devices with every thread idle
-    (docs/performance.md, "The jacfwd stall at 32 rows per device").  Two full chunks
+    (docs/performance.md "A solver for condim-3 contacts", its paragraph "The jacfwd stall
+    at 32 rows per device").  Two full chunks
     per device, 2 devices, in a child process: a stall here fails on the timeout with
     this message instead of wedging the suite."""
     out = tmp_path / "chunk.json"
