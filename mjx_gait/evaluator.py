@@ -28,8 +28,8 @@ with ``batch_size``: a vmap over ``chunk`` lanes inside a scan over chunks), so
 memory stays bounded (XLA temporaries 1.5 MiB at any batch) and wide batches
 do not slow down per rollout.  On CPU a vmap wider than a few dozen lanes
 gets *slower* per lane (the working set of one MJX step leaves the cache), so the CPU default is
-``CPU_CHUNK``; on GPUs and TPUs the default is no chunking.  See README,
-"Performance".
+``CPU_CHUNK``; on GPUs and TPUs the default is no chunking.  See docs/performance.md,
+"A solver for condim-3 contacts".
 """
 
 from __future__ import annotations

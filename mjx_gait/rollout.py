@@ -160,7 +160,7 @@ class Parameter(NamedTuple):
 
     Add your own (torso mass, a servo gain, ...) by writing an ``apply`` and
     passing ``params=FLOOR + (mine,)`` to ``make_evaluator``; FOSM, finite
-    differences and Monte Carlo work unchanged (README "Uncertain parameters").
+    differences and Monte Carlo work unchanged (docs/robust.md "Uncertain parameters beyond the floor").
     """
 
     name: str

@@ -16,7 +16,7 @@ Three estimators, all through the same batched, sharded evaluator:
 
 The uncertain parameters are the evaluator's ``params`` (default friction and
 restitution); add one with ``make_evaluator(params=FLOOR + (p,))`` and every
-function here works unchanged (README "Uncertain parameters").
+function here works unchanged (docs/robust.md "Uncertain parameters beyond the floor").
 
 Outputs: Y_d, X_d, Z_h in mm, R_d in deg; Jacobians in output unit per
 parameter unit.  A design whose nominal rollout falls (N_s < 240) has no
