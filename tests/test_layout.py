@@ -4,7 +4,6 @@ modules, library modules free of commands, one Eqs. 3–11 for numpy and JAX."""
 import ast
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -133,12 +132,12 @@ def test_lazy_face_names_resolve_and_unknown_names_fail():
         mg.nope  # noqa: B018
 
 
-def test_a_refused_argument_answers_without_jax_in_under_a_second():
-    t0 = time.perf_counter()
+def test_a_refused_argument_answers_in_one_line_without_importing_jax_or_mujoco():
+    """The refusal comes before JAX and MuJoCo load (what makes it fast; its wall time
+    is measured by ``benchmarks/startup.py``, not asserted here)."""
     proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "mjx_gait.sa",
                            "--iterations", "0"], capture_output=True, text=True,
                           timeout=60)  # fmt: skip
-    wall = time.perf_counter() - t0
     lines = [ln for ln in proc.stderr.splitlines() if not ln.startswith("import time:")]
     assert proc.returncode == 2 and lines == [
         "python -m mjx_gait.sa: error: argument --iterations: must be > 0, got 0"
@@ -146,7 +145,6 @@ def test_a_refused_argument_answers_without_jax_in_under_a_second():
     imported = {ln.split("|")[-1].strip() for ln in proc.stderr.splitlines()
                 if ln.startswith("import time:")}  # fmt: skip
     assert "jax" not in imported and "mujoco" not in imported
-    print(f"refused argument answered in {wall:.2f} s")
 
 
 def test_export_runs_without_jax(tmp_path):
