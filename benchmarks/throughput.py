@@ -39,16 +39,15 @@ Prints, on the bundled robot (float32, default evaluator: all host devices,
    estimator and iterations (``DIR/results.json``), under the JSON key ``pipeline``
    (null without the option).
 
-``--quick`` (514 CPU-s on 2026-12-16: an estimated 5 minutes on the idle 2-core
-CPU, against about 30 for the full run; 748 s on the shared machine) measures
+``--quick`` (its run times: docs/performance.md, "Other wall times") measures
 fewer points with the same JSON keys: batches 16 and 256 (the MJX / C ratio is
 taken at 256), FOSM at batch 16 without the unrolled tangents (their keys are
 null), scaling at 64 and 256 chunked and 64 unchunked, and ``CPU_CHUNK`` only (the
 scaling sweep's batch-256 point, not measured again), no step profile (its key is
 null; ``--profile`` runs it, about 2 CPU-minutes of compiles), and the MJX rows
 compiled ahead of time instead of by a first, untimed call (the timed call loads
-the program from JAX's persistent cache; at batch 16 that call was no slower than
-a second one, within noise, on 2026-12-16).
+the program from JAX's persistent cache; whether that call is slower than a second
+one: docs/performance.md, "Other wall times").
 Options given explicitly override what ``--quick`` picks.
 
 ``--json`` ends the output with one JSON line holding every figure.
@@ -267,8 +266,9 @@ def main(argv=None) -> int:
     for k, v in (QUICK if args.quick else FULL).items():
         if getattr(args, k) is None:
             setattr(args, k, v)
-    if args.scaling_unchunked is None:  # unchunked vmaps of 512+ lanes per device ran > 20 min
-        args.scaling_unchunked = [b for b in args.scaling if b <= 256]  # (2026-12-13)
+    if args.scaling_unchunked is None:  # wider unchunked vmaps take too long to run
+        # (docs/performance.md, "Other wall times")
+        args.scaling_unchunked = [b for b in args.scaling if b <= 256]
     pipeline_run = None
     if args.pipeline_run is not None:
         try:

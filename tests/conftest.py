@@ -153,8 +153,8 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: keys[item.nodeid])
 
 
-#: work units in the order they are handed out (measured on a clean clone: the
-#: float64 short group about 450 s of worker time, the robust tiny run about 250 s)
+#: work units in the order they are handed out, the longest first (their worker times:
+#: docs/performance.md, "The main job and the test suite")
 _SCHEDULE = (
     ("ev64_short", "float64-short"),
     ("robust_tiny_run", "robust-tiny-run"),

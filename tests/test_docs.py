@@ -313,7 +313,7 @@ def citation_problems() -> list:
             if kind == "#":
                 ok = section in anchors
             else:
-                q = " ".join(section.split()).casefold()
+                q = " ".join(section.replace("`", "").split()).casefold()
                 ok = any(
                     n.casefold() == q or (n.casefold().startswith(q) and not n[len(q)].isalnum())
                     for n in names

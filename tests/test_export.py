@@ -19,10 +19,11 @@ from mjx_gait.model import robot_info
 PROG = "python -m mjx_gait.export: error: "
 RO0 = mg.PRESETS["mjx-ro0"]
 
-# Walkers on which MJX (float64) and C MuJoCo agree to < 0.05 mm over 4.8 s (measured:
-# mjx-ro0 ΔY_d 0.052 mm, ΔX_d 0.014 mm).  Eight, the batch test_evaluator compiles, so a
-# suite run compiles this float64 program once.  mjx-sa0 (ΔX_d 0.40 mm) is left out:
-# it sits on a knife edge (README), so the two engines drift apart more there.
+# Walkers on which MJX (float64) and C MuJoCo agree to < 0.05 mm over 4.8 s (the measured
+# gaps: docs/cli.md, "`python -m mjx_gait.export`: a gait for the real robot").  Eight, the
+# batch test_evaluator compiles, so a suite run compiles this float64 program once.  mjx-sa0
+# (ΔX_d 0.40 mm) is left out: it sits on a knife edge (docs/robust.md, "The FOSM run of
+# 66ba118"), so the two engines drift apart more there.
 REPLAY = {
     "mjx-ro0": RO0,
     "walker": WALKER,
