@@ -34,7 +34,7 @@ nothing and then stops on the improvement.  This solver also stops once
 then round-off of its own terms and a further step would move ``qacc`` by noise.
 It is the one deliberate difference from MJX; in float64 the floor lies orders of
 magnitude below the tolerance, so there it never decides.  Its effect on outcomes
-is measured in docs/performance.md ("The round-off stop").
+is measured in docs/performance.md ("A solver for condim-3 contacts", "The round-off stop").
 
 ``solve(m, d)`` falls back to MJX's own solver for any model outside that case.
 """

@@ -268,7 +268,7 @@ def sources() -> dict:
 
 _LINK = re.compile(r"([\w./-]*\.md)(?:#([\w-]+))?\)")  # ](docs/x.md#a) and ](x.md)
 _ANCHOR = re.compile(r"(?<![\w/.-])([\w./-]*\.md)#([\w-]+)")  # docs/x.md#a in plain text
-_QUOTED = re.compile(r"(docs/[\w-]+\.md|README(?:\.md)?),?\s+[“\"]([^\"”]+)[\"”]")
+_QUOTED = re.compile(r"(docs/[\w-]+\.md|README(?:\.md)?),?\s+\(?[“\"]([^\"”]+)[\"”]")
 _SELF = re.compile(r"\]\(#([\w-]+)\)")
 
 

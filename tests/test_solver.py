@@ -117,29 +117,79 @@ def test_vectorized_solver_equals_mjx_solver_on_three_floors(three_floors):
     assert np.abs(np.asarray(theirs._impl.efc_force)).max() > 1.0
 
 
+def _zones(u, mu):
+    """The elliptic cone's zones of each contact at a solution (``_solver._constraint``):
+    (stuck: bottom zone, sliding: middle zone), each (states, contacts)."""
+    n, t = u[..., 0], np.linalg.norm(u[..., 1:], axis=-1)
+    stuck = ((t <= 0) & (n < 0)) | ((t > 0) & (mu * n + t <= 0))
+    sliding = (t > 0) & (n < mu * t) & (mu * n + t > 0)
+    return stuck, sliding
+
+
 def test_round_off_stop_saves_iterations_not_accuracy_in_float32(three_floors):
     """In float32, MJX's ``tolerance`` (1e-10) is below round-off, so its rule ends on
-    an iteration that gains nothing; the round-off stop skips it.  Against the
-    float64 solution of the same states, the stopped float32 solutions are as
-    accurate as MJX's own float32 solver's.  (No x64 mark: the solves are float32;
-    the fixture builds its float64 reference under x64 itself.)"""
-    mx, pre, _, theirs, _, _ = three_floors
-    q64 = np.asarray(theirs.qacc)
+    an iteration that gains nothing; the round-off stop skips it.
+
+    All on the float32-cast solver inputs of the fixture's 360 states, with the
+    reference the float64 solve of those same cast inputs (so the cast itself is no
+    part of any error; it moves the float64 solution by 8e-7 of the scale, measured),
+    errors per state as max |Δqacc| / (1 + max |qacc|):
+    - the states are the hard case: sliding (middle-zone) contacts in most of them
+      (95 % of the states; 91 % of those where the stop decides, measured);
+    - the stop saves iterations: never more than MJX's rule, 1.55 against 2.19 on
+      average (measured), and it decides in 60 % of the states;
+    - what it changes is noise: the stop moves ``qacc`` by less than the order of
+      floating-point sums does (its effect: max 1.0e-5, mean 3.3e-7; our solver
+      without the stop against MJX's own float32 solver, the same algorithm summed
+      in another order: max 6.7e-4, mean 1.1e-5, measured);
+    - so the stopped solutions are as accurate as MJX's own float32 solver's, up to
+      that noise (error max 9.3e-4 for both, one state; mean 2.35e-5 against 2.66e-5,
+      measured).
+    A stop that fires before the solve has converged fails these checks: with a factor
+    of 1e5 ulps instead of 8 it ran 0.18 iterations on average and moved ``qacc`` by
+    1.3 (max) and 0.79 (mean).  All figures measured at c1cab10 on the 2-core CPU.  (No x64
+    mark: the solves are float32; the float64 reference is built under x64 here, as
+    the fixture builds its own.)"""
+    mx, pre, *_ = three_floors
     mx32, pre32 = (rollout.cast_floats(t, jnp.float32) for t in (mx, pre))
 
     def both(x):
         stop = _solver._solve_state(mx32, x, _solver.ROUNDOFF_ULPS)
         plain = _solver._solve_state(mx32, x, 0)
-        return stop["qacc"], stop["niter"], plain["niter"], _unrolled_solve(mx32, x).qacc
+        return (
+            stop["qacc"],
+            stop["niter"],
+            plain["qacc"],
+            plain["niter"],
+            _unrolled_solve(mx32, x).qacc,
+        )
 
-    q_stop, n_stop, n_plain, q_mjx = (np.asarray(v) for v in jax.jit(jax.vmap(both))(pre32))
+    q_stop, n_stop, q_plain, n_plain, q_mjx = (
+        np.asarray(v) for v in jax.jit(jax.vmap(both))(pre32)
+    )
     assert q_stop.dtype == np.float32 and q_mjx.dtype == np.float32
+    with jax.enable_x64(True):  # the float64 solution of the same (cast) inputs
+        mx_c, pre_c = (rollout.cast_floats(t, jnp.float64) for t in (mx32, pre32))
+
+        def reference(x):
+            st = _solver._solve_state(mx_c, x, 0)  # in float64 the stop never decides
+            return st["qacc"], st["u"], _solver._Problem(mx_c, x).mu
+
+        q64, u64, mu = (np.asarray(v) for v in jax.jit(jax.vmap(reference))(pre_c))
+    assert q64.dtype == np.float64
+    stuck, sliding = _zones(u64, mu)
+    stopped = n_stop < n_plain
+    assert sliding.any(axis=1).mean() >= 0.5, sliding.any(axis=1).mean()
+    assert sliding[stopped].any(axis=1).mean() >= 0.5 and stuck.any()
+    assert np.all(n_stop <= n_plain) and stopped.mean() >= 0.25, stopped.mean()
     assert n_stop.mean() <= 0.8 * n_plain.mean(), (n_stop.mean(), n_plain.mean())
-    assert np.all(n_stop <= n_plain)
     scale = 1.0 + np.abs(q64).max(axis=1, keepdims=True)
+    effect, noise = _rel(q_stop, q_plain, scale), _rel(q_plain, q_mjx, scale)
+    assert effect.max() <= noise.max() and effect.mean() <= noise.mean(), (
+        effect.max(), noise.max(), effect.mean(), noise.mean())  # fmt: skip
     err_stop, err_mjx = _rel(q_stop, q64, scale), _rel(q_mjx, q64, scale)
-    assert err_stop.max() <= 1.5 * err_mjx.max(), (err_stop.max(), err_mjx.max())
-    assert err_stop.mean() <= 1.25 * err_mjx.mean(), (err_stop.mean(), err_mjx.mean())
+    assert err_stop.max() <= err_mjx.max() + noise.max(), (err_stop.max(), err_mjx.max())
+    assert err_stop.mean() <= err_mjx.mean() + noise.mean(), (err_stop.mean(), err_mjx.mean())
 
 
 @pytest.mark.x64
