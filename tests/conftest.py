@@ -154,7 +154,7 @@ def pytest_collection_modifyitems(config, items):
 
 
 #: work units in the order they are handed out, the longest first (their worker times:
-#: docs/performance.md, "The main job and the test suite")
+#: docs/performance.md, "Other wall times")
 _SCHEDULE = (
     ("ev64_short", "float64-short"),
     ("robust_tiny_run", "robust-tiny-run"),

@@ -1,9 +1,11 @@
 """Child process for tests/test_devices.py (not a test module itself).
 
     python tests/device_child.py devices OUT.json
-        XLA_FLAGS must give 4 host devices: evaluates ``designs()`` on all 4, and on
-        4 with each shard chunked one rollout at a time (1 and 2 devices are
-        compared in the test process itself: tests/test_evaluator.py).
+        XLA_FLAGS must give 4 host devices: evaluates ``designs()`` on all 4 with
+        each shard chunked one rollout at a time (one compile: against the test
+        process's 2 unchunked devices that checks the sharding and the chunking at
+        once; 1 and 2 devices are compared in the test process itself:
+        tests/test_evaluator.py).
     python tests/device_child.py distributed OUT.json PORT PROCESS_ID
         one of two processes (one host device each) joined by jax.distributed on
         127.0.0.1:PORT with CPU collectives; process 0 writes the sharded result.
@@ -64,11 +66,9 @@ def main(argv) -> int:
     if mode == "devices":
         devs = jax.local_devices()
         assert len(devs) == 4, devs
-        result = {}
-        ev = mg.make_evaluator(dtype=jnp.float64, n_output_steps=N_STEPS, devices=devs)
-        result["4"] = outcome_json(ev(d, env))
         ev = mg.make_evaluator(dtype=jnp.float64, n_output_steps=N_STEPS, devices=devs, chunk=1)
-        result["4-chunk1"] = outcome_json(ev(d, env))
+        assert ev.n_devices == 4 and ev.chunk == 1, (ev.n_devices, ev.chunk)
+        result = {"4-chunk1": outcome_json(ev(d, env))}
     else:
         ev = mg.make_evaluator(dtype=jnp.float64, n_output_steps=N_STEPS)
         assert ev.n_devices == 2 and ev.multi_process, ev.devices

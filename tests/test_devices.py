@@ -1,6 +1,11 @@
-"""The same numbers on 4 host devices, chunked or not, as on this process's 2, and
-across two processes joined by ``jax.distributed`` (CPU collectives on loopback).
-1 vs 2 devices: tests/test_evaluator.py::test_one_device_equals_two."""
+"""The same numbers on 4 host devices, each shard chunked one rollout at a time, as
+on this process's 2 unchunked ones, and across two processes joined by
+``jax.distributed`` (CPU collectives on loopback).  1 vs 2 devices:
+tests/test_evaluator.py::test_one_device_equals_two.
+
+Each child compiles one float64 program (compiling is most of these tests' time):
+the 4-device child checks the sharding over 4 and the chunked ``lax.map`` in one
+program instead of one program for each."""
 
 import json
 import os
@@ -40,7 +45,7 @@ def _assert_same(got: dict, ref: dict, what: str):
 
 
 @pytest.mark.slow
-def test_four_devices_and_chunking_give_the_same_numbers_as_two(tmp_path, reference):
+def test_four_chunked_devices_give_the_same_numbers_as_two(tmp_path, reference):
     out = tmp_path / "devices.json"
     proc = subprocess.run(
         [sys.executable, os.path.join(HERE, "device_child.py"), "devices", str(out)],
@@ -48,7 +53,7 @@ def test_four_devices_and_chunking_give_the_same_numbers_as_two(tmp_path, refere
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     got = json.loads(out.read_text())
-    assert set(got) == {"4", "4-chunk1"}
+    assert set(got) == {"4-chunk1"}
     for name, outcome in got.items():
         _assert_same(outcome, reference, f"{name} device(s)")
     n_s = np.asarray(reference["n_s"])
