@@ -117,8 +117,8 @@ CONFIG_OPTIONS = ("iterations", "seed", "method", "replicas", "start", "friction
                   "restitution", "xml", "engine")  # fmt: skip
 
 
-#: the options of the deterministic search's extension (docs/annealing.md "When a run
-#: finds no walker"), part of the config of ``sa`` and of ``robust``'s deterministic stage
+#: the options of the deterministic search's extension, part of the config of ``sa``
+#: and of ``robust``'s deterministic stage (docs/annealing.md "When a run finds no walker")
 EXTENSION_OPTIONS = ("extra_rounds", "extra_start")
 
 
