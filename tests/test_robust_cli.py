@@ -104,6 +104,11 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["deterministic"]["best"]["feasible"] is False  # the paper's start falls
+    # ... after the extension's budget, which results.json records
+    x = doc["deterministic"]["extension"]
+    assert (x["budget_rounds"], x["rounds"], x["found"]) == (2, 2, False)
+    assert x["iterations"] == 2 and "extension: 2 extra round(s) of 2 allowed" in proc.stdout
+    assert "no feasible design after 1 iterations: up to 2 more round(s)" in proc.stdout
     assert doc["robust"] is None
     assert list(doc["validation"]["designs"]) == ["deterministic"]
     assert "robust stage skipped" in proc.stdout

@@ -15,6 +15,7 @@ import numpy as np
 
 from mjx_gait import results as res
 from mjx_gait import search
+from mjx_gait.engine import Evaluator
 from mjx_gait.robust.defaults import robust_config
 from mjx_gait.robust.objectives import estimator_record, stage_objective
 from mjx_gait.robust.report import format_robust_history
@@ -56,7 +57,7 @@ def pipeline(
     def jacobian_evaluator():
         if not built:
             ev = evaluate if fosm_evaluate is None else fosm_evaluate
-            if not hasattr(ev, "gives_jacobians"):
+            if not isinstance(ev, Evaluator):
                 ev = ev()  # a factory: build the MJX evaluator now
             if not ev.gives_jacobians:
                 raise ValueError(f"fosm_evaluate= must give Jacobians (MJX), got the {ev.engine!r} "
