@@ -215,7 +215,7 @@ def test_jacobians_and_traces_are_refused(evc_short):
 def test_values_only_work_runs_on_c(evc_short):
     d = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
     mc = unc.monte_carlo(d, 5, seed=1, evaluator=evc_short, chunk=4)  # 3 calls, the last short
-    direct = evc_short(d, mc.samples[None])
+    direct = evc_short(d, mc.points[None])
     np.testing.assert_array_equal(mc.values.y_d, direct.y_d)
     np.testing.assert_array_equal(mc.n_s, direct.n_s)
     fd = unc.finite_difference(d, evaluator=evc_short)  # values only: allowed

@@ -590,7 +590,7 @@ def test_the_command_writes_method_replicas_and_ladder(tmp_path, monkeypatch):
     monkeypatch.setattr(objective, "deterministic_objective", lambda *a, **k: _toy)
     out = tmp_path / "pt"
     rc = sa.main(["--method", "pt", "--replicas", "4", "--iterations", "3", "--no-progress",
-                  "--no-figures", "--out", str(out)])  # fmt: skip
+                  "--no-figures", "--extra-rounds", "0", "--out", str(out)])  # fmt: skip
     assert rc == 0
     doc = json.loads((out / "results.json").read_text())
     assert (doc["method"], doc["replicas"], doc["rollouts"]) == ("pt", 4, 1 + 3 * 4)

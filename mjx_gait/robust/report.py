@@ -63,6 +63,12 @@ def format_robust_history(history: list) -> str:
                         empty="(no robust feasible design found)")  # fmt: skip
 
 
+def _standing(d: dict) -> float:
+    """A validated design's standing fraction; results written before the estimators were
+    one family called it ``survived_fraction`` (docs/robust-sample-seed1, docs/robust-seed0)."""
+    return d["standing_fraction"] if "standing_fraction" in d else d["survived_fraction"]
+
+
 def format_validation(v: dict) -> str:
     lines = [
         f"Monte Carlo validation ({v['samples']} fresh common floors, seed {v['seed']}) vs FOSM; "
@@ -81,7 +87,7 @@ def format_validation(v: dict) -> str:
         lines.append(
             f"{name:14s} MC feasible fraction {d['feasible_fraction']:.3f} "
             f"{_interval(d.get('feasible_interval_95'))}"
-            f"(standing {d['standing_fraction']:.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
+            f"(standing {_standing(d):.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
             f"3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
         )
     for n in v["notes"]:
