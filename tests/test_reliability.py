@@ -20,7 +20,10 @@ from mjx_gait._mjx import mjx
 from mjx_gait.evaluator import CPU_CHUNK
 from mjx_gait.rollout import FLOOR, Parameter, put_model
 
-SA_ARGS = ["--method", "sa", "--iterations", "12", "--seed", "4", "--checkpoint-every", "2"]
+# the paper's start finds no walker in 12 iterations: no extension rounds here (a resume
+# inside one is tests/test_search_methods.py's)
+SA_ARGS = ["--method", "sa", "--iterations", "12", "--seed", "4", "--checkpoint-every", "2",
+           "--extra-rounds", "0"]  # fmt: skip
 
 
 def _start(module, *args):

@@ -98,17 +98,17 @@ def test_robust_results_design_reads_back(tiny_run):
 
 def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
     proc = run_cli(
-        "--start", "paper-initial", "--iterations", "1", "--robust-iterations", "2",
-        "--mc-samples", "4", "--out", str(tmp_path),
+        "--start", "paper-initial", "--method", "sa", "--iterations", "1", "--extra-rounds",
+        "1", "--robust-iterations", "2", "--mc-samples", "4", "--out", str(tmp_path),
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["deterministic"]["best"]["feasible"] is False  # the paper's start falls
     # ... after the extension's budget, which results.json records
     x = doc["deterministic"]["extension"]
-    assert (x["budget_rounds"], x["rounds"], x["found"]) == (2, 2, False)
-    assert x["iterations"] == 2 and "extension: 2 extra round(s) of 2 allowed" in proc.stdout
-    assert "no feasible design after 1 iterations: up to 2 more round(s)" in proc.stdout
+    assert (x["budget_rounds"], x["rounds"], x["found"]) == (1, 1, False)
+    assert x["iterations"] == 1 and "extension: 1 extra round(s) of 1 allowed" in proc.stdout
+    assert "no feasible design after 1 iterations: up to 1 more round(s)" in proc.stdout
     assert doc["robust"] is None
     assert list(doc["validation"]["designs"]) == ["deterministic"]
     assert "robust stage skipped" in proc.stdout

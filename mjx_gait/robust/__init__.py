@@ -8,7 +8,8 @@ writes the files.  The stages, with the defaults:
 
 1. The deterministic search from ``paper-initial`` on F = −Y_d + γP at the nominal floor
    (μ_1, μ_2) = (0.1, 0.1): ``restarts`` (16 SA chains in one batch for 103 iterations;
-   ``method="sa"`` for the paper's 500 single-proposal iterations; docs/annealing.md).
+   ``method="sa"`` for the paper's 500 single-proposal iterations; docs/annealing.md); if it
+   ends with no walker, up to ``extra_rounds`` (2) more rounds (``search.run_until_feasible``).
 2. If it found a feasible design: the robust SA from its best (200 iterations, T 10 → 0.1,
    moves 0.1 → 0.005 of the bound widths), with the ``sample`` estimator: each proposal on
    P = 32 quasi-random floors u ~ N((0.1, 0.1), diag(0.01², 0.01²)), the 8 most extreme
