@@ -32,8 +32,10 @@ underlying draws: σ × s exactly, |x_s − nominal| monotone in s (the toleranc
 factor's valid range (``clip``; at the presets' spread no draw reaches one: each normal's bound
 is at least 9.9 σ away).
 
-Not wired yet: the engines do not take these factors; ``split`` gives each factor's
-(N, size) block for the code that will apply them.  Imports numpy, and scipy when sampling.
+Engines: ``parameters`` gives the model-side columns as ``params.Parameter``s of both
+engines (floor, per-servo stiffness and torque, torso mass); the control-side factors (offset,
+latency) are not wired yet.  ``split`` gives each factor's (N, size) block.  Imports numpy, and
+scipy when sampling.
 """
 
 from __future__ import annotations
@@ -324,6 +326,35 @@ class ErrorModel:
     def varying(self) -> tuple[str, ...]:
         """The factors with a nonzero spread (a batch need vary only these fields)."""
         return tuple(f.name for f in self.factors if np.any(f.std() > 0))
+
+    def parameters(self, m=None) -> tuple:
+        """The engines' ``params.Parameter`` of every column, in column order, so that
+        ``make_evaluator(params=model.parameters(m))`` takes this model's samples
+        (``sample``) as env rows in both engines.  ``m``: the ``MjModel`` (default the
+        bundled robot; the torso's body is looked up in it).
+
+        Model-side factors only: a control-side factor (offset, latency: they act on the
+        servo targets) is refused in one line, as not wired into the engines yet.
+        """
+        from mjx_gait import params as P
+
+        control = [f.name for f in self.factors if f.side == "control"]
+        if control:
+            _fail(f"error model {self.name!r}", f"factors {control} act on the servo targets, "
+                  "which the engines do not take yet (only model-side factors)")  # fmt: skip
+        if m is None:
+            from mjx_gait.model import load_model
+
+            m = load_model()
+        make = {"friction": lambda i: P.FRICTION, "restitution": lambda i: P.RESTITUTION,
+                "stiffness": P.servo_stiffness, "torque": P.servo_torque,
+                "torso_mass": lambda i: P.torso_mass_factor(m)}  # fmt: skip
+        out = []
+        for f in self.factors:
+            if f.name not in make:
+                _fail(f"error model {self.name!r}", f"factor {f.name!r} has no engine setter")
+            out.extend(make[f.name](i) for i in range(f.size))
+        return tuple(out)
 
     def factor(self, name: str) -> Factor:
         for f in self.factors:

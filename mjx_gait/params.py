@@ -146,3 +146,86 @@ def torso_mass(m: mujoco.MjModel) -> Parameter:
 
     nominal = float(m.body_mass[body])
     return Parameter("torso_mass", "kg", nominal, apply, check_positive("torso mass"), set_model)
+
+
+# ------------------------------------------------------------------ the error model's factors
+# One Parameter per column of an error model's model-side factors (mjx_gait.errormodel,
+# docs/real-robot.md): each a factor on the nominal value (1 = the error-free robot).
+
+
+def _servo_index(servo) -> int:
+    from mjx_gait.gait import SERVOS
+
+    if isinstance(servo, str):
+        if servo not in SERVOS:
+            raise ValueError(f"unknown servo {servo!r}: one of {', '.join(SERVOS)}")
+        return SERVOS.index(servo)
+    i = int(servo)
+    if not 0 <= i < len(SERVOS):
+        raise ValueError(f"servo index must be in 0..{len(SERVOS) - 1}, got {i}")
+    return i
+
+
+def servo_stiffness(servo) -> Parameter:
+    """A factor on one servo's stiffness kp (its position actuator's gain kp and bias −kp·q;
+    ``servo`` a name of ``gait.SERVOS`` or its index, the actuator of that index)."""
+    from mjx_gait.gait import SERVOS
+
+    i = _servo_index(servo)
+
+    def apply(mx, info, s):
+        import jax.numpy as jnp
+
+        s = jnp.asarray(s, mx.actuator_gainprm.dtype)
+        return mx.replace(
+            actuator_gainprm=mx.actuator_gainprm.at[i, 0].multiply(s),
+            actuator_biasprm=mx.actuator_biasprm.at[i, 1].multiply(s),
+        )
+
+    def set_model(m: mujoco.MjModel, s: float) -> None:
+        m.actuator_gainprm[i, 0] *= s
+        m.actuator_biasprm[i, 1] *= s
+
+    name = f"stiffness[{SERVOS[i]}]"
+    return Parameter(name, "1", 1.0, apply, check_positive(name), set_model=set_model)
+
+
+def servo_torque(servo) -> Parameter:
+    """A factor on one servo's torque limit (its actuator's ``forcerange``, both ends)."""
+    from mjx_gait.gait import SERVOS
+
+    i = _servo_index(servo)
+
+    def apply(mx, info, s):
+        import jax.numpy as jnp
+
+        s = jnp.asarray(s, mx.actuator_forcerange.dtype)
+        return mx.replace(actuator_forcerange=mx.actuator_forcerange.at[i].multiply(s))
+
+    def set_model(m: mujoco.MjModel, s: float) -> None:
+        m.actuator_forcerange[i] *= s
+
+    name = f"torque[{SERVOS[i]}]"
+    return Parameter(name, "1", 1.0, apply, check_positive(name), set_model=set_model)
+
+
+def torso_mass_factor(m: mujoco.MjModel) -> Parameter:
+    """A factor on the torso's (pelvis body's) mass and, with it, its inertia tensor (a
+    uniformly heavier torso: same shape, same centre of mass)."""
+    body = m.body(PELVIS_BODY).id
+
+    def apply(mx, info, s):
+        import jax.numpy as jnp
+
+        s = jnp.asarray(s, mx.body_mass.dtype)
+        return mx.replace(
+            body_mass=mx.body_mass.at[body].multiply(s),
+            body_inertia=mx.body_inertia.at[body].multiply(s.astype(mx.body_inertia.dtype)),
+        )
+
+    def set_model(mc: mujoco.MjModel, s: float) -> None:
+        mc.body_mass[body] *= s
+        mc.body_inertia[body] *= s
+
+    return Parameter("torso_mass", "1", 1.0, apply, check_positive("torso_mass"),
+                     set_model=set_model)  # fmt: skip
