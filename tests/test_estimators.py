@@ -161,19 +161,25 @@ def test_floor_streams_never_share_a_seed():
 # ------------------------------------------------------------- the robust objective
 
 
-class FakeEvaluator:
-    """An evaluator with the package's call signature whose outputs are analytic in the
-    design and the floor: R_d = slope·|u_f − 0.1| with a slope of 1000 deg per unit friction
-    that design[1, 0] (bounds 0..6.9 deg) flattens to 50 (a "V" the optimizer can flatten),
-    Y_d = 200 − design[1, 0]² mm (the flat V costs speed), falls above friction
-    0.1 + 0.001·design[2, 0] (bounds 0..36.3).  Records every env it is given."""
+class _ValuesOnly:
+    """What the stand-in evaluators below share: ``engine.Evaluator``'s attributes of a
+    values-only engine on the floor's two parameters, N steps."""
 
     n_output_steps = N
     params = FLOOR
     n_params = 2
     nominal = np.array([0.1, 0.1])
     engine = "c"
+    gives_jacobians = False
     model = None
+
+
+class FakeEvaluator(_ValuesOnly):
+    """An evaluator with the package's call signature whose outputs are analytic in the
+    design and the floor: R_d = slope·|u_f − 0.1| with a slope of 1000 deg per unit friction
+    that design[1, 0] (bounds 0..6.9 deg) flattens to 50 (a "V" the optimizer can flatten),
+    Y_d = 200 − design[1, 0]² mm (the flat V costs speed), falls above friction
+    0.1 + 0.001·design[2, 0] (bounds 0..36.3).  Records every env it is given."""
 
     def __init__(self):
         self.calls = []
@@ -328,18 +334,10 @@ def test_a_sampled_search_flattens_the_v_and_meets_the_chance_constraint():
     assert o["feasible_lower"] >= 0.95 and o["floors"] == 64
 
 
-class FallsOn:
+class FallsOn(_ValuesOnly):
     """An evaluator that falls (N_s = 10) exactly on the floors whose friction is in
     ``bad`` and walks feasibly (Y_d 150 mm, X_d = R_d = 0, Z_h 215 mm) on every other one;
     records the env shape of every call."""
-
-    n_output_steps = N
-    params = FLOOR
-    n_params = 2
-    nominal = np.array([0.1, 0.1])
-    engine = "c"
-    gives_jacobians = False
-    model = None
 
     def __init__(self, bad=()):
         self.bad = np.asarray(bad, float)
