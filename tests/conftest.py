@@ -131,13 +131,15 @@ def robust_tiny_run(tmp_path_factory):
     return out, run_module("mjx_gait.robust", *ROBUST_TINY, "--out", str(out), figures=True)
 
 
-#: tests that share an expensive session fixture run on one xdist worker (loadgroup), so
-#: each fixture's programs are compiled once per run, not once per worker
+#: tests that share an expensive session (or module) fixture run on one xdist worker
+#: (loadgroup), so each fixture's programs are compiled once per run, not once per worker
+#: (docs/performance.md, "The main job and the test suite")
 _GROUPS = (
     ("robust_tiny_run", "robust-tiny-run"),
     ("ev64", "float64-full"),
     ("ev64_short", "float64-short"),
     ("ev32", "float32-full"),
+    ("three_floors", "solver-three-floors"),  # test_solver's module fixture (float64 solves)
 )
 
 
@@ -163,6 +165,7 @@ _SCHEDULE = (
     ("ev64_short", "float64-short"),
     ("robust_tiny_run", "robust-tiny-run"),
     ("ev64", "float64-full"),
+    ("three_floors", "solver-three-floors"),
     (None, "notebooks"),
     ("ev32", "float32-full"),
 )
