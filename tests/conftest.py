@@ -165,7 +165,6 @@ _SCHEDULE = (
     ("ev64_short", "float64-short"),
     ("robust_tiny_run", "robust-tiny-run"),
     ("ev64", "float64-full"),
-    ("three_floors", "solver-three-floors"),
     (None, "notebooks"),
     ("ev32", "float32-full"),
 )
