@@ -53,7 +53,7 @@ from mjx_gait.gait import joint_targets
 from mjx_gait.inputs import check_designs, check_env, is_tracer
 from mjx_gait.model import robot_info
 from mjx_gait.outcome import N_OUTPUT_STEPS, OUTPUT_DT_S, Outcome
-from mjx_gait.params import FLOOR
+from mjx_gait.params import FLOOR, controls_of, has_controls
 
 ENGINE = "c"
 #: rollouts per ``mujoco.rollout`` call (at least 8 per thread): bounds the recorded
@@ -151,6 +151,7 @@ class CEvaluator(ParamsMixin):
         if not self.params:
             raise ValueError("params must name at least one uncertain parameter")
         _check_settable(self.params)
+        self._has_controls = has_controls(self.params)
         self.n_output_steps = int(n_output_steps)
         if self.n_output_steps < 1:
             raise ValueError(f"n_output_steps must be >= 1, got {n_output_steps}")
@@ -258,7 +259,7 @@ class CEvaluator(ParamsMixin):
         for lo in range(0, n, per):
             hi = min(lo + per, n)
             k = hi - lo
-            self._controls(designs, rows[lo:hi], ctrl[:k])
+            self._controls(designs, rows[lo:hi], envs[lo:hi], ctrl[:k])
             ms = [models[i] for i in floor_of[lo:hi]]
             if self.early_stop:
                 self._probed(ms, state0[:k], ctrl[:k], state[:k])
@@ -299,17 +300,30 @@ class CEvaluator(ParamsMixin):
             )  # fmt: skip
             state[go] = full
 
-    def _controls(self, designs: np.ndarray, rows: np.ndarray, out: np.ndarray) -> None:
-        """``gait.joint_targets`` [rad] of design ``rows[j]`` into ``out[j]`` (nstep, nu).
+    def _controls(self, designs, rows, envs, out) -> None:
+        """``gait.joint_targets`` [rad] of design ``rows[j]`` into ``out[j]`` (nstep, nu),
+        with the control-side parameters of env row ``envs[j]`` (``params.controls_of``:
+        latency, offsets) as the MJX rollout applies them.
 
         One design at a time into the reused buffer (a design on several floors, in
         consecutive rows, once): ~5x faster than one batched call, whose large
         temporaries are fresh pages on every call.  The same numbers, bit for bit."""
         dt, nstep = self.info.timestep_s, out.shape[1]
+        nu = self.model.nu
+        if not self._has_controls:
+            for j, b in enumerate(rows):
+                if j == 0 or b != rows[j - 1]:
+                    u = joint_targets(designs[b], dt, nstep * dt)  # (nstep, nu), float64
+                out[j] = u
+            return
+        last = None
         for j, b in enumerate(rows):
-            if j == 0 or b != rows[j - 1]:
-                u = joint_targets(designs[b], dt, nstep * dt)  # (nstep, nu), float64
-            out[j] = u
+            c = controls_of(self.params, envs[j], nu)
+            key = (int(b), float(c.delay_s))
+            if key != last:
+                u = joint_targets(designs[b], dt, nstep * dt, float(c.delay_s))
+                last = key
+            np.add(u, c.offset_rad, out=out[j])
 
     def _step_ok(self, s: np.ndarray, n_out: int):
         """``(ok, q)``: whether each of the first ``n_out`` output steps of the states

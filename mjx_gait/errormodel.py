@@ -32,9 +32,9 @@ underlying draws: σ × s exactly, |x_s − nominal| monotone in s (the toleranc
 factor's valid range (``clip``; at the presets' spread no draw reaches one: each normal's bound
 is at least 9.9 σ away).
 
-Engines: ``parameters`` gives the model-side columns as ``params.Parameter``s of both
-engines (floor, per-servo stiffness and torque, torso mass); the control-side factors (offset,
-latency) are not wired yet.  ``split`` gives each factor's (N, size) block.  Imports numpy, and
+Engines: ``parameters`` gives every column as a ``params.Parameter`` of both engines: the
+model-side ones (floor, per-servo stiffness and torque, torso mass) set model fields, the
+control-side ones (per-servo offset, latency) the servo targets.  ``split`` gives each factor's (N, size) block.  Imports numpy, and
 scipy when sampling.
 """
 
@@ -333,22 +333,20 @@ class ErrorModel:
         (``sample``) as env rows in both engines.  ``m``: the ``MjModel`` (default the
         bundled robot; the torso's body is looked up in it).
 
-        Model-side factors only: a control-side factor (offset, latency: they act on the
-        servo targets) is refused in one line, as not wired into the engines yet.
+        Model-side factors (floor, stiffness, torque, torso mass) set model fields; the
+        control-side ones (offset, latency) act on the servo targets (``Parameter.control``),
+        in both engines alike.
         """
         from mjx_gait import params as P
 
-        control = [f.name for f in self.factors if f.side == "control"]
-        if control:
-            _fail(f"error model {self.name!r}", f"factors {control} act on the servo targets, "
-                  "which the engines do not take yet (only model-side factors)")  # fmt: skip
         if m is None:
             from mjx_gait.model import load_model
 
             m = load_model()
         make = {"friction": lambda i: P.FRICTION, "restitution": lambda i: P.RESTITUTION,
                 "stiffness": P.servo_stiffness, "torque": P.servo_torque,
-                "torso_mass": lambda i: P.torso_mass_factor(m)}  # fmt: skip
+                "torso_mass": lambda i: P.torso_mass_factor(m),
+                "offset": P.servo_offset, "latency": lambda i: P.LATENCY}  # fmt: skip
         out = []
         for f in self.factors:
             if f.name not in make:

@@ -233,7 +233,9 @@ def key_poses(design):
     return xp.round(poses / RESOLUTION_DEG) * RESOLUTION_DEG
 
 
-def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATION_S):
+def joint_targets(
+    designs, timestep_s: float = 0.001, duration_s: float = DURATION_S, delay_s=None
+):
     """Actuator targets at every physics step, in radians.
 
     The servo moves at constant velocity between control points (linear
@@ -246,6 +248,10 @@ def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATI
       designs: (B, 4, 5) (or (4, 5)) gait coefficients [deg].
       timestep_s: physics timestep [s]; the bundled model's is 0.001 s.
       duration_s: length of the run [s].
+      delay_s: a command latency [s] (a scalar, traced or not; ``params.LATENCY``): the
+        schedule played that much late, t → max(t − delay_s, 0), so the start pose is held
+        for t < delay_s and the last delay_s of the schedule (standing) is cut.  None: no
+        latency (the same numbers as 0, by the plain, untraced code).
 
     Returns:
       (B, n_physics_steps, 10) targets [rad] (or (n_physics_steps, 10)).
@@ -253,6 +259,15 @@ def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATI
     xp = array_namespace(designs)
     n = int(round(duration_s / timestep_s))
     poses = xp.deg2rad(key_poses(designs))  # (..., 17, 10)
+    if delay_s is not None:
+        xp = array_namespace(delay_s) if xp is np else xp
+        # position in control intervals; at delay 0 the same numbers as the plain code below
+        u = xp.maximum(np.arange(n) * (timestep_s / CONTROL_DT_S) - delay_s / CONTROL_DT_S, 0.0)
+        k0 = xp.clip(xp.floor(u).astype(np.int32), 0, N_CONTROL_POINTS - 2)
+        frac = (u - k0)[:, None].astype(poses.dtype)
+        p0 = xp.take(poses, k0, axis=-2)
+        p1 = xp.take(poses, k0 + 1, axis=-2)
+        return p0 + frac * (p1 - p0)
     u = np.arange(n) * (timestep_s / CONTROL_DT_S)  # position in control intervals
     k0 = np.clip(np.floor(u).astype(np.int32), 0, N_CONTROL_POINTS - 2)
     frac = xp.asarray((u - k0)[:, None]).astype(poses.dtype)

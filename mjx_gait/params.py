@@ -44,9 +44,14 @@ class Parameter(NamedTuple):
     ``params=FLOOR + (mine,)`` to ``make_evaluator``; FOSM, finite differences and
     Monte Carlo work unchanged.
 
-    Further optional fields may be appended later (e.g. the length of a vector value, a
-    setter acting on the servo targets instead of the model); pass the fields after
-    ``check`` by keyword so that such additions keep your definitions valid.
+      control: ``control(c, value) -> Controls``: for a parameter that acts on the servo
+        targets instead of the model (a centring offset, a latency): the ``Controls`` ``c``
+        with the value added.  One function for both engines (numpy for C, traced
+        ``jax.numpy`` for MJX: write it with operators only).  Such a parameter's ``apply``
+        and ``set_model`` leave the model unchanged (``model_unchanged``, ``c_unchanged``).
+
+    Further optional fields may be appended later; pass the fields after ``check`` by
+    keyword so that such additions keep your definitions valid.
     """
 
     name: str
@@ -55,6 +60,49 @@ class Parameter(NamedTuple):
     apply: Callable
     check: Callable | None = None
     set_model: Callable | None = None
+    control: Callable | None = None
+
+
+class Controls(NamedTuple):
+    """The control-side errors of one rollout, the sum of its control parameters' values:
+    the servo schedule played ``delay_s`` [s] late and ``offset_rad`` (n_servos,) [rad] added
+    to every target: target_j(t) = schedule_j(t − delay_s) + offset_j, the start pose held
+    for t < delay_s (``gait.joint_targets``; docs/real-robot.md)."""
+
+    delay_s: object
+    offset_rad: object
+
+
+def no_controls(n_servos: int) -> Controls:
+    """``Controls`` of the error-free robot (numpy zeros; adding a traced value makes
+    them traced)."""
+    return Controls(0.0, np.zeros(n_servos))
+
+
+def controls_of(params, env, n_servos: int):
+    """The ``Controls`` of one env row (numpy or traced), or None when no parameter in
+    ``params`` is control-side (the schedule is then the plain ``gait.joint_targets``)."""
+    if not any(p.control is not None for p in params):
+        return None
+    c = no_controls(n_servos)
+    for i, p in enumerate(params):
+        if p.control is not None:
+            c = p.control(c, env[i])
+    return c
+
+
+def has_controls(params) -> bool:
+    """True when any of ``params`` acts on the servo targets."""
+    return any(p.control is not None for p in params)
+
+
+def model_unchanged(mx, info, value):
+    """``Parameter.apply`` of a control-side parameter: the MJX model as it is."""
+    return mx
+
+
+def c_unchanged(m: mujoco.MjModel, value: float) -> None:
+    """``Parameter.set_model`` of a control-side parameter: the C model as it is."""
 
 
 def check_positive(name: str) -> Callable:
@@ -229,3 +277,49 @@ def torso_mass_factor(m: mujoco.MjModel) -> Parameter:
 
     return Parameter("torso_mass", "1", 1.0, apply, check_positive("torso_mass"),
                      set_model=set_model)  # fmt: skip
+
+
+def check_finite(name: str) -> Callable:
+    """A ``Parameter.check`` for values that must be finite."""
+
+    def check(v):
+        v = np.asarray(v, dtype=float)
+        bad = ~np.isfinite(v)
+        if np.any(bad):
+            raise ValueError(f"{name} must be finite, got {v[bad].ravel()[0]:g}")
+
+    return check
+
+
+def servo_offset(servo) -> Parameter:
+    """One servo's centring offset [deg], added to every target of that servo (its zero as
+    mounted and trimmed); nominal 0.  Control-side: the model is unchanged."""
+    from mjx_gait.gait import SERVOS
+
+    i = _servo_index(servo)
+    one = np.zeros(len(SERVOS))
+    one[i] = np.pi / 180.0  # rad per deg, at servo i only
+
+    def control(c: Controls, deg) -> Controls:
+        return c._replace(offset_rad=c.offset_rad + one * deg)
+
+    name = f"offset[{SERVOS[i]}]"
+    return Parameter(name, "deg", 0.0, model_unchanged, check_finite(name),
+                     set_model=c_unchanged, control=control)  # fmt: skip
+
+
+def _check_latency(v):
+    v = np.asarray(v, dtype=float)
+    bad = ~np.isfinite(v) | (v < 0) | (v > 1000.0)
+    if np.any(bad):
+        raise ValueError(f"latency must be in 0..1000 ms, got {v[bad].ravel()[0]:g}")
+
+
+def _latency_control(c: Controls, ms) -> Controls:
+    return c._replace(delay_s=c.delay_s + ms * 1e-3)
+
+
+LATENCY = Parameter("latency", "ms", 0.0, model_unchanged, _check_latency,
+                    set_model=c_unchanged, control=_latency_control)  # fmt: skip
+"""The command latency [ms]: the whole servo schedule played late by this much, the start
+pose held until then; nominal 0.  Control-side: the model is unchanged."""

@@ -62,6 +62,7 @@ from mjx_gait.params import (  # noqa: F401  (re-exported: the parameters live i
     RESTITUTION,
     SERVO_GAIN,
     Parameter,
+    controls_of,
     torso_mass,
 )
 
@@ -180,7 +181,10 @@ def make_rollout(
 
     Returns:
       A pure, jittable function of ``design`` (4, 5) [deg] and ``env``
-      (len(params),), by default (friction, restitution).
+      (len(params),), by default (friction, restitution).  Its attribute ``targets``
+      (same arguments) gives the servo targets [rad] (n_physics_steps, nu) it runs: the
+      schedule of ``gait.joint_targets`` with the control-side parameters (offset,
+      latency; ``params.Parameter.control``) applied.
     """
     params = tuple(params)
     if solver_tangents not in SOLVER_TANGENTS:
@@ -194,13 +198,25 @@ def make_rollout(
     duration = n_output_steps * OUTPUT_DT_S
     pelvis = info.pelvis_body
 
+    def targets(design, env):
+        """The servo targets [rad] (n_physics_steps, nu) of one rollout: ``joint_targets``
+        with the control-side parameters of ``env`` (``params.controls_of``)."""
+        design = jnp.asarray(design, dtype)
+        env = jnp.asarray(env, dtype)
+        c = controls_of(params, env, mx0.nu)  # None: no parameter acts on the targets
+        if c is None:
+            ctrl = joint_targets(design, info.timestep_s, duration)
+        else:
+            ctrl = joint_targets(design, info.timestep_s, duration, c.delay_s) + c.offset_rad
+        return ctrl.astype(dtype)
+
     def rollout(design, env) -> Outcome:
         design = jnp.asarray(design, dtype)
         env = jnp.asarray(env, dtype)
         mx = mx0
         for i, p in enumerate(params):
             mx = p.apply(mx, info, env[i])
-        ctrl = joint_targets(design, info.timestep_s, duration).astype(dtype)
+        ctrl = targets(design, env)
         ctrl = ctrl.reshape(n_output_steps, n_sub, -1)
 
         def substep(d, u):
@@ -236,4 +252,5 @@ def make_rollout(
             com=com,
         )
 
+    rollout.targets = targets  # for tests and studies: what the rollout feeds the servos
     return rollout

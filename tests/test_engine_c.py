@@ -21,7 +21,15 @@ import mjx_gait as mg
 from mjx_gait import engine, engine_c, study
 from mjx_gait import uncertainty as unc
 from mjx_gait.model import robot_info, set_floor
-from mjx_gait.params import FLOOR, SERVO_GAIN, torso_mass
+from mjx_gait.params import (
+    FLOOR,
+    LATENCY,
+    SERVO_GAIN,
+    servo_offset,
+    servo_stiffness,
+    servo_torque,
+    torso_mass,
+)
 from mjx_gait.rollout import mjx_model
 
 # C vs MJX, both float64, full 4.8 s (the tolerances of tests/test_evaluator.py)
@@ -345,22 +353,42 @@ def test_both_setters_of_a_parameter_make_the_same_model():
         np.testing.assert_array_equal(getattr(mc, f), getattr(floor, f), f)
 
 
-# MJX vs C with a servo gain and a torso mass away from nominal (float64, full 4.8 s)
+# MJX vs C with the non-floor parameters away from nominal (float64, full 4.8 s): every
+# servo's kp, the torso mass [kg], and the error model's per-servo stiffness, torque and
+# centring offset [deg] and the latency [ms] (params.servo_*, params.LATENCY)
 GAIN_MASS_DESIGNS = {"mjx-ro0": P["mjx-ro0"], "ro0-0.5": blend(P["mjx-ro0"], 0.5),
                      "stand-sway": STAND_SWAY}  # fmt: skip
-GAIN_MASS_ENVS = [(0.85, 1.0), (1.15, 1.0), (1.0, 0.9), (1.0, 1.1)]  # (kp factor, mass factor)
+ERROR_PARAMS = ("servo_gain", "torso_mass", "stiffness[r_knee]", "torque[l_knee]",
+                "offset[r_hip_roll]", "offset[l_ankle_pitch]", "latency")  # fmt: skip
+ERROR_ROWS = {  # the parameters' values away from (1, 1 (x nominal kg), 1, 1, 0, 0, 0)
+    "kp x 0.85": {"servo_gain": 0.85}, "kp x 1.15": {"servo_gain": 1.15},
+    "mass x 0.9": {"torso_mass": 0.9}, "mass x 1.1": {"torso_mass": 1.1},
+    "r_knee kp x 0.8": {"stiffness[r_knee]": 0.8}, "l_knee torque x 0.7": {"torque[l_knee]": 0.7},
+    "r_hip_roll +1 deg": {"offset[r_hip_roll]": 1.0},
+    "l_ankle_pitch -1 deg": {"offset[l_ankle_pitch]": -1.0}, "latency 10 ms": {"latency": 10.0},
+}  # fmt: skip
+STILL = ("latency 10 ms",)  # a pure delay of an open-loop schedule: Y_d moves by ~0.07 mm
 
 
 @pytest.mark.slow
 @pytest.mark.x64
-def test_servo_gain_and_torso_mass_agree_in_mjx_and_c(c_grid):
-    """The non-floor parameters from their one definition: 3 designs x 4 (servo gain,
-    torso mass) rows on the nominal floor give the same N_s in MJX and C and outputs
-    within this file's tolerances, while each row moves Y_d (C) by more than them."""
+def test_servo_and_torso_parameters_agree_in_mjx_and_c(c_grid):
+    """The non-floor parameters from their one definition: 3 designs x 9 rows (one
+    parameter away from nominal each) on the nominal floor give the same N_s in MJX and
+    C and outputs within this file's tolerances, while each row but the latency's moves
+    Y_d or R_d (C) by more than them."""
     m = mg.load_model()
     mass = torso_mass(m)
-    params = FLOOR + (SERVO_GAIN, mass)
-    env = np.array([[0.1, 0.1, g, f * mass.nominal] for g, f in GAIN_MASS_ENVS])
+    params = FLOOR + (SERVO_GAIN, mass, servo_stiffness("r_knee"), servo_torque("l_knee"),
+                      servo_offset("r_hip_roll"), servo_offset("l_ankle_pitch"), LATENCY)  # fmt: skip
+    assert tuple(p.name for p in params[2:]) == ERROR_PARAMS
+    nominal_row = dict(zip(ERROR_PARAMS, (1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0), strict=True))
+    env = []
+    for change in ERROR_ROWS.values():
+        row = {**nominal_row, **change}
+        row["torso_mass"] *= mass.nominal
+        env.append([0.1, 0.1, *row.values()])
+    env = np.array(env)
     designs = np.stack(list(GAIN_MASS_DESIGNS.values()))
     evc = mg.make_evaluator(m, engine="c", params=params)
     try:
@@ -373,12 +401,15 @@ def test_servo_gain_and_torso_mass_agree_in_mjx_and_c(c_grid):
     assert np.all(c.n_s == 240)
     for field, tol in (("y_d", DY_TOL_MM), ("x_d", DX_TOL_MM), ("r_d", DR_TOL_DEG)):
         diff = np.abs(getattr(c, field) - getattr(mjx, field))
-        print(f"MJX vs C with servo gain / torso mass, max |d{field}| {diff.max():.3g}")
+        print(f"MJX vs C with servo and torso parameters, max |d{field}| {diff.max():.3g}")
         assert diff.max() < tol, (field, diff.max())
-    nominal = c_grid.y_d[[list(DESIGNS).index(n) for n in GAIN_MASS_DESIGNS], 0]  # (0.1, 0.1)
-    moved = np.abs(c.y_d - nominal[:, None]).max(axis=0)
-    print(f"max |Y_d - nominal| per (gain, mass) row [mm]: {np.round(moved, 2)}")
-    assert np.all(moved > DY_TOL_MM)
+    at = [list(DESIGNS).index(n) for n in GAIN_MASS_DESIGNS]
+    dy = np.abs(c.y_d - c_grid.y_d[at, :1]).max(axis=0)  # the nominal floor (0.1, 0.1)
+    dr = np.abs(c.r_d - c_grid.r_d[at, :1]).max(axis=0)
+    for name, y, r in zip(ERROR_ROWS, dy, dr, strict=True):
+        print(f"{name}: max |Y_d - nominal| {y:.2f} mm, |R_d - nominal| {r:.2f} deg")
+        moved = y > DY_TOL_MM or r > DR_TOL_DEG
+        assert moved != (name in STILL), name
 
 
 @pytest.mark.x64
