@@ -34,8 +34,8 @@ is at least 9.9 σ away).
 
 Engines: ``parameters`` gives every column as a ``params.Parameter`` of both engines: the
 model-side ones (floor, per-servo stiffness and torque, torso mass) set model fields, the
-control-side ones (per-servo offset, latency) the servo targets.  ``split`` gives each factor's (N, size) block.  Imports numpy, and
-scipy when sampling.
+control-side ones (per-servo offset, latency) the servo targets.  ``split`` gives each
+factor's (N, size) block.  Imports numpy, and scipy when sampling.
 """
 
 from __future__ import annotations

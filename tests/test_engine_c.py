@@ -379,8 +379,10 @@ def test_servo_and_torso_parameters_agree_in_mjx_and_c(c_grid):
     Y_d or R_d (C) by more than them."""
     m = mg.load_model()
     mass = torso_mass(m)
-    params = FLOOR + (SERVO_GAIN, mass, servo_stiffness("r_knee"), servo_torque("l_knee"),
-                      servo_offset("r_hip_roll"), servo_offset("l_ankle_pitch"), LATENCY)  # fmt: skip
+    params = FLOOR + (
+        SERVO_GAIN, mass, servo_stiffness("r_knee"), servo_torque("l_knee"),
+        servo_offset("r_hip_roll"), servo_offset("l_ankle_pitch"), LATENCY,
+    )  # fmt: skip
     assert tuple(p.name for p in params[2:]) == ERROR_PARAMS
     nominal_row = dict(zip(ERROR_PARAMS, (1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0), strict=True))
     env = []
