@@ -3,7 +3,8 @@ ones (``params.servo_stiffness`` / ``servo_torque`` / ``torso_mass_factor``) mov
 field they name, for their own servo only, by the same amount in MJX and in C MuJoCo; the
 control-side ones (``params.servo_offset``, ``params.LATENCY``) move the servo targets both
 engines feed the physics by the same amount.  No full rollout: the outcome-level agreement
-of such setters is tests/test_engine_c.py's ``test_servo_and_torso_parameters_agree_in_mjx_and_c``."""
+of such setters is
+tests/test_engine_c.py's ``test_servo_and_torso_parameters_agree_in_mjx_and_c``."""
 
 import copy
 
