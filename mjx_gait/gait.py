@@ -233,9 +233,7 @@ def key_poses(design):
     return xp.round(poses / RESOLUTION_DEG) * RESOLUTION_DEG
 
 
-def joint_targets(
-    designs, timestep_s: float = 0.001, duration_s: float = DURATION_S, delay_s=None
-):
+def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATION_S, delay_s=None):
     """Actuator targets at every physics step, in radians.
 
     The servo moves at constant velocity between control points (linear
