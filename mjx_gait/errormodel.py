@@ -432,13 +432,70 @@ class ErrorModel:
         pairs = zip(self.factors, self.slices().values(), strict=True)
         X = np.concatenate([f.quantile(U[:, sl]) for f, sl in pairs], axis=1)
         X = nom + s * (X - nom)
-        lo = np.concatenate([np.full(f.size, f.clip[0]) for f in self.factors])
-        hi = np.concatenate([np.full(f.size, f.clip[1]) for f in self.factors])
-        return np.clip(X, lo, hi)
+        return np.clip(X, *self._clip_bounds())
 
     def sample(self, n: int, seed: int = 0, scale=1.0) -> np.ndarray:
         """(n, D) quasi-random samples (module docstring); same seed → same points."""
         return self.from_unit(self.unit_sample(n, seed), scale)
+
+    def random(self, n: int, seed: int = 0, scale=1.0) -> np.ndarray:
+        """(n, D) pseudo-random samples, independent rows (numpy PCG64 from ``seed``): the
+        validation's fresh samples, whose feasible count is binomial (exact intervals).
+        One standard normal z per entry: a normal column is mean + σ z (for ``paper``, the
+        same numbers as ``uncertainty.sample_parameters``), a uniform one low + (high − low)
+        Φ(z); then scaled and clipped as ``from_unit``."""
+        from scipy.stats import norm
+
+        if int(n) != n or n < 1:
+            raise ValueError(f"samples must be a whole number >= 1, got {n}")
+        z = np.random.default_rng(seed).standard_normal((int(n), self.D))
+        parts = []
+        for f, sl in zip(self.factors, self.slices().values(), strict=True):
+            p = f.params
+            if f.distribution == "normal":
+                parts.append(np.asarray(p["mean"]) + np.asarray(p["sigma"]) * z[:, sl])
+            else:
+                lo, hi = np.asarray(p["low"]), np.asarray(p["high"])
+                parts.append(lo + norm.cdf(z[:, sl]) * (hi - lo))
+        X = np.concatenate(parts, axis=1)
+        s = self.scale_vector(scale)
+        if np.any(s != 1.0):
+            nom = self.nominal
+            X = nom + s * (X - nom)
+        return np.clip(X, *self._clip_bounds())
+
+    def _clip_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo = np.concatenate([np.full(f.size, f.clip[0]) for f in self.factors])
+        hi = np.concatenate([np.full(f.size, f.clip[1]) for f in self.factors])
+        return lo, hi
+
+    def with_floor(self, mean, sigma) -> ErrorModel:
+        """The model with its floor (friction, restitution) replaced by independent
+        normals N(mean, σ²) (the command's ``--friction``/``--restitution``/``--sigma``),
+        first in column order; the other factors as they are."""
+        mean, sigma = np.asarray(mean, float), np.asarray(sigma, float)
+        floor = tuple(
+            make_factor(name, {"distribution": "normal", "mean": float(mean[i]),
+                               "sigma": float(sigma[i]), "source": "the command's floor"},
+                        where=f"error model {self.name!r}")
+            for i, name in enumerate(("friction", "restitution"))
+        )  # fmt: skip
+        rest = tuple(f for f in self.factors if f.name not in ("friction", "restitution"))
+        return ErrorModel(floor + rest, self.name, self.description)
+
+    def floor(self) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, σ) of (friction, restitution); a model without them is refused."""
+        names = self.factor_names
+        if "friction" not in names or "restitution" not in names:
+            _fail(f"error model {self.name!r}", "needs the floor factors friction and "
+                  "restitution (the robust stage's floor)")  # fmt: skip
+        fs = (self.factor("friction"), self.factor("restitution"))
+        return np.array([f.mean()[0] for f in fs]), np.array([f.std()[0] for f in fs])
+
+    @property
+    def floor_only(self) -> bool:
+        """True when nothing but the floor varies (the paper's model)."""
+        return set(self.varying()) <= {"friction", "restitution"}
 
     def distance(self, X) -> np.ndarray:
         """(N,) Mahalanobis distance of each sample from the mean in standardised units,

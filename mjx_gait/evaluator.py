@@ -49,15 +49,15 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mjx_gait import engine as engine_lib
+from mjx_gait import params as params_lib
 from mjx_gait import programs
 from mjx_gait.engine import ParamsMixin
 from mjx_gait.inputs import check_designs, check_env, is_tracer  # noqa: F401  (re-exported)
 from mjx_gait.model import load_model, robot_info
 from mjx_gait.outcome import N_OUTPUT_STEPS, Outcome
-from mjx_gait.params import FLOOR, FRICTION, RESTITUTION, SERVO_GAIN
+from mjx_gait.params import FLOOR
 from mjx_gait.rollout import make_rollout
 
-_OWN_PARAMS = (FRICTION, RESTITUTION, SERVO_GAIN)  # parameters whose code the package owns
 _OWN_MAPS = ("values", "jacfwd", "jacfwd-split")  # maps the package builds (stored on disk)
 CPU_CHUNK = 32  #: rollouts vmapped at once per CPU device (benchmarks/throughput.py --chunks)
 #: at most this many rows per device in the ``jax.jacfwd`` programs (the joint-layout
@@ -216,7 +216,7 @@ class Evaluator(ParamsMixin):
     def _key_for_storing(self) -> str | None:
         """What, besides the arguments, decides this evaluator's programs; None if
         something the key cannot see might (``mjx_gait.programs``)."""
-        if self.multi_process or not all(any(p is q for q in _OWN_PARAMS) for p in self.params):
+        if self.multi_process or not all(params_lib.is_own(p) for p in self.params):
             return None
         devices = tuple((d.platform, d.device_kind, d.id) for d in self.devices)
         return repr(
@@ -227,7 +227,7 @@ class Evaluator(ParamsMixin):
                 self.trajectory,
                 self.chunk,
                 self.solver_tangents,
-                tuple(p.name for p in self.params),
+                tuple((p.name, p.unit) for p in self.params),
                 devices,
             )
         )

@@ -105,6 +105,21 @@ def c_unchanged(m: mujoco.MjModel, value: float) -> None:
     """``Parameter.set_model`` of a control-side parameter: the C model as it is."""
 
 
+_OWN: dict[tuple, Parameter] = {}  # the package's own parameters, by (name, nominal)
+
+
+def _own(p: Parameter) -> Parameter:
+    """Register ``p`` as one of the package's own parameters (``is_own``) and return the one
+    registered under its name and nominal (the same code: factories return one object)."""
+    return _OWN.setdefault((p.name, p.nominal), p)
+
+
+def is_own(p: Parameter) -> bool:
+    """True for a parameter this module defines (its code is the package's: the evaluator
+    may store its programs on disk under the parameter's name, ``evaluator._key_for_storing``)."""
+    return any(q is p for q in _OWN.values())
+
+
 def check_positive(name: str) -> Callable:
     """A ``Parameter.check`` for values that must be finite and > 0."""
 
@@ -142,13 +157,13 @@ def _check_restitution(v):
     floor_lib.check_floor(1.0, v)
 
 
-FRICTION = Parameter(
-    "friction", "1", 0.1, _apply_friction, check_positive("friction"), set_friction
+FRICTION = _own(
+    Parameter("friction", "1", 0.1, _apply_friction, check_positive("friction"), set_friction)
 )
 """μ_1: sliding friction coefficient of the floor contacts (docs/model.md, Eq. 12)."""
 
-RESTITUTION = Parameter(
-    "restitution", "1", 0.1, _apply_restitution, _check_restitution, set_restitution
+RESTITUTION = _own(
+    Parameter("restitution", "1", 0.1, _apply_restitution, _check_restitution, set_restitution)
 )
 """μ_2: coefficient of restitution of the floor, through the calibrated damping (Eq. 13)."""
 
@@ -173,9 +188,10 @@ def _set_servo_gain(m: mujoco.MjModel, s: float) -> None:
     m.actuator_biasprm[:, 1] *= s
 
 
-SERVO_GAIN = Parameter(
-    "servo_gain", "1", 1.0, _apply_servo_gain, check_positive("servo_gain"), _set_servo_gain
-)
+SERVO_GAIN = _own(
+    Parameter("servo_gain", "1", 1.0, _apply_servo_gain, check_positive("servo_gain"),
+              _set_servo_gain)
+)  # fmt: skip
 """Example of a further parameter: a factor on every servo's stiffness kp (1 = nominal)."""
 
 
@@ -235,7 +251,7 @@ def servo_stiffness(servo) -> Parameter:
         m.actuator_biasprm[i, 1] *= s
 
     name = f"stiffness[{SERVOS[i]}]"
-    return Parameter(name, "1", 1.0, apply, check_positive(name), set_model=set_model)
+    return _own(Parameter(name, "1", 1.0, apply, check_positive(name), set_model=set_model))
 
 
 def servo_torque(servo) -> Parameter:
@@ -254,7 +270,7 @@ def servo_torque(servo) -> Parameter:
         m.actuator_forcerange[i] *= s
 
     name = f"torque[{SERVOS[i]}]"
-    return Parameter(name, "1", 1.0, apply, check_positive(name), set_model=set_model)
+    return _own(Parameter(name, "1", 1.0, apply, check_positive(name), set_model=set_model))
 
 
 def torso_mass_factor(m: mujoco.MjModel) -> Parameter:
@@ -275,8 +291,10 @@ def torso_mass_factor(m: mujoco.MjModel) -> Parameter:
         mc.body_mass[body] *= s
         mc.body_inertia[body] *= s
 
-    return Parameter("torso_mass", "1", 1.0, apply, check_positive("torso_mass"),
-                     set_model=set_model)  # fmt: skip
+    # registered per body index (the model's fingerprint is in the program key)
+    new = Parameter("torso_mass", "1", 1.0, apply, check_positive("torso_mass"),
+                    set_model=set_model)  # fmt: skip
+    return _OWN.setdefault(("torso_mass", 1.0, body), new)
 
 
 def check_finite(name: str) -> Callable:
@@ -304,8 +322,8 @@ def servo_offset(servo) -> Parameter:
         return c._replace(offset_rad=c.offset_rad + one * deg)
 
     name = f"offset[{SERVOS[i]}]"
-    return Parameter(name, "deg", 0.0, model_unchanged, check_finite(name),
-                     set_model=c_unchanged, control=control)  # fmt: skip
+    return _own(Parameter(name, "deg", 0.0, model_unchanged, check_finite(name),
+                          set_model=c_unchanged, control=control))  # fmt: skip
 
 
 def _check_latency(v):
@@ -319,7 +337,7 @@ def _latency_control(c: Controls, ms) -> Controls:
     return c._replace(delay_s=c.delay_s + ms * 1e-3)
 
 
-LATENCY = Parameter("latency", "ms", 0.0, model_unchanged, _check_latency,
-                    set_model=c_unchanged, control=_latency_control)  # fmt: skip
+LATENCY = _own(Parameter("latency", "ms", 0.0, model_unchanged, _check_latency,
+                         set_model=c_unchanged, control=_latency_control))  # fmt: skip
 """The command latency [ms]: the whole servo schedule played late by this much, the start
 pose held until then; nominal 0.  Control-side: the model is unchanged."""

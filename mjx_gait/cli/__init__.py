@@ -98,6 +98,13 @@ def positive_float(text: str) -> float:
     return v
 
 
+def nonnegative_float(text: str) -> float:
+    v = _number(float, text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v:g}")
+    return v
+
+
 def nonnegative_pair(text: str) -> list:
     """``a,b``: two finite numbers ≥ 0."""
     parts = text.split(",")
@@ -279,10 +286,11 @@ def check_layout(meta: dict | None, evaluate) -> dict:
     return layout
 
 
-def start_evaluator(model, meta: dict | None, engine: str = "jax"):
+def start_evaluator(model, meta: dict | None, engine: str = "jax", params=None):
     """Configure JAX for this process (host devices, compilation cache), build the
-    evaluator of ``model`` (``engine`` "jax": MJX; "c": C MuJoCo) and check its layout
-    against a resumed checkpoint's ``meta`` (``ValueError``); returns (evaluator, layout)."""
+    evaluator of ``model`` (``engine`` "jax": MJX; "c": C MuJoCo; ``params``: its uncertain
+    parameters, default the floor) and check its layout against a resumed checkpoint's
+    ``meta`` (``ValueError``); returns (evaluator, layout)."""
     from mjx_gait import runtime
 
     runtime.configure()
@@ -290,6 +298,8 @@ def start_evaluator(model, meta: dict | None, engine: str = "jax"):
 
     # C: stop fallers after a 0.6 s probe (a search proposes many; values bit for bit)
     extra = {"early_stop": True} if engine == "c" else {}
+    if params is not None:
+        extra["params"] = params
     evaluate = make_evaluator(model, engine=engine, **extra)
     return evaluate, check_layout(meta, evaluate)
 

@@ -54,6 +54,7 @@ from mjx_gait.cli import (
     finish,
     given_options,
     interrupted_message,
+    nonnegative_float,
     nonnegative_pair,
     positive_int,
     prepare,
@@ -66,7 +67,7 @@ PROG = "python -m mjx_gait.robust"
 KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
-    "confidence",
+    "confidence", "uncertainty", "held_out_scale",
 )  # fmt: skip
 
 
@@ -128,6 +129,18 @@ def parse_args(argv):
         "--sigma", type=nonnegative_pair, default=None,
         help="sigma of friction,restitution (>= 0 each, default 0.01,0.01)",
     )  # fmt: skip
+    p.add_argument(
+        "--uncertainty", default=None, metavar="paper|hobby|FILE",
+        help="the error model the robust stage and the validation sample: paper (the floor "
+        "only; default), hobby (the floor plus per-servo centring offset, stiffness and torque, "
+        "torso mass and latency) or a .toml/.json file (docs/real-robot.md); its floor is "
+        "--friction/--restitution/--sigma when given, else the model's own",
+    )  # fmt: skip
+    p.add_argument(
+        "--held-out-scale", type=nonnegative_float, default=None,
+        help="the validation's held-out error model: every sigma x this, on fresh samples "
+        f"(default {robust.DEFAULTS['held_out_scale']}; 0: none)",
+    )  # fmt: skip
     add_run_args(
         p,
         "engine of the value-only work (the deterministic stage, a sample or sigma robust "
@@ -159,14 +172,17 @@ def main(argv=None) -> int:
     try:
         cfg, stored = resolve(robust.config(complete=False), given_config(args), args, KIND,
                               PROG)  # fmt: skip
-        cfg = robust.complete_config(cfg)
         cfg["mean"] = [cfg["friction"], cfg["restitution"]]  # U's mean is the nominal floor
+        # the error model, recorded in the config (a resumed run has it already)
+        robust.attach_error_model(cfg, floor_given=robust.floor_given(cfg, given_config(args)))
+        cfg = robust.complete_config(cfg)
         start, source, model = prepare(cfg, out_dir)
+        params = robust.error_model(cfg).parameters(model)
     except ValueError as exc:
         return fail(PROG, exc)
     meta0 = stored[0] if stored else None
     try:
-        evaluate, layout = start_evaluator(model, meta0, cfg["engine"])
+        evaluate, layout = start_evaluator(model, meta0, cfg["engine"], params=params)
     except ValueError as exc:
         return fail(PROG, exc)
     mjx = []  # the MJX evaluator of FOSM under --engine c, built when the pipeline needs it
@@ -175,7 +191,7 @@ def main(argv=None) -> int:
         if not mjx:
             from mjx_gait.evaluator import make_evaluator
 
-            mjx.append(make_evaluator(model))
+            mjx.append(make_evaluator(model, params=params))
         return mjx[0]
 
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
@@ -206,8 +222,14 @@ def main(argv=None) -> int:
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")
     write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG)
-    if not args.no_figures:  # MJX where it was built: the sweeps then show FOSM's band too
+    if not args.no_figures and robust.error_model(cfg).floor_only:
+        # MJX where it was built: the sweeps then show FOSM's band too
         report_sweeps(doc, out_dir, mjx[0] if mjx else evaluate, cfg)
+    elif not args.no_figures:
+        print(
+            "sweep figures are drawn for floor-only error models; for this one, "
+            "python -m mjx_gait.sensitivity --design " + os.path.join(out_dir, "results.json")
+        )
     return 0
 
 

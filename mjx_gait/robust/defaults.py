@@ -32,6 +32,11 @@ DEFAULTS = {
     "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
     "mc_samples": 1024,  # validation floors, from a stream no choice ever saw
     "mc_seed": 2024,  # seed of the validation floors (common to both designs)
+    # the error model (mjx_gait.errormodel, docs/real-robot.md): a preset ("paper": the
+    # floor only; "hobby": the floor plus servo, torso and latency errors) or a file; its
+    # floor is --friction/--restitution/--sigma when given, else the model's own
+    "uncertainty": "paper",
+    "held_out_scale": 1.5,  # the validation's held-out model: every σ × this (0: none)
     "mean": [0.1, 0.1],  # U = (friction, restitution), nominal (--friction, --restitution)
     "sigma": [0.01, 0.01],  # σ_u (docs/model.md)
     "weights": "default",  # or "paper-eq28"
@@ -94,7 +99,52 @@ def config(quick: bool = False, *, complete: bool = True, **overrides) -> dict:
         cfg["friction"], cfg["restitution"] = (float(v) for v in cfg["mean"])
     else:
         cfg["mean"] = [cfg["friction"], cfg["restitution"]]
-    return complete_config(cfg) if complete else cfg
+    if not complete:
+        return cfg
+    attach_error_model(cfg, floor_given=floor_given(cfg, overrides))
+    return complete_config(cfg)
+
+
+FLOOR_OPTIONS = ("mean", "sigma", "friction", "restitution")  #: set the error model's floor
+
+
+def floor_given(cfg: dict, given) -> bool:
+    """Whether the config's floor (``mean``/``sigma``) replaces the error model's: when one of
+    ``FLOOR_OPTIONS`` is in ``given``, and always for ``paper`` (the floor is all it has)."""
+    return bool(set(FLOOR_OPTIONS) & set(given)) or cfg.get("uncertainty", "paper") == "paper"
+
+
+def attach_error_model(cfg: dict, *, floor_given: bool) -> dict:
+    """``cfg`` (changed in place) with ``error_model``, the run's error model as data
+    (``ErrorModel.to_dict``; results.json records it, a resumed run reads it back), loaded
+    from ``cfg["uncertainty"]`` unless already there.  Its floor: the config's
+    ``mean``/``sigma`` when ``floor_given`` (the command's --friction/--restitution/--sigma),
+    else the model's own, which then sets ``mean``/``sigma``.  One-line ``ValueError`` for a
+    bad model."""
+    from mjx_gait import errormodel as em
+
+    if cfg.get("error_model"):
+        return cfg
+    model = em.load(cfg.get("uncertainty") or "paper")
+    if floor_given:
+        model = model.with_floor(cfg["mean"], cfg["sigma"])
+    else:
+        mean, sigma = model.floor()
+        cfg["mean"], cfg["sigma"] = [float(v) for v in mean], [float(v) for v in sigma]
+        cfg["friction"], cfg["restitution"] = cfg["mean"]
+    cfg["error_model"] = model.to_dict()
+    return cfg
+
+
+def error_model(cfg: dict):
+    """The run's ``ErrorModel`` (``cfg["error_model"]``; a config written before error models
+    were recorded: the paper's floor N(mean, σ²))."""
+    from mjx_gait import errormodel as em
+
+    doc = cfg.get("error_model")
+    if not doc:
+        return em.load("paper").with_floor(cfg["mean"], cfg["sigma"])
+    return em.load(doc)
 
 
 def complete_config(cfg: dict) -> dict:
@@ -123,6 +173,8 @@ def check_estimator(cfg: dict) -> None:
                          f"{cfg['estimator']!r}")  # fmt: skip
     if not 0 < float(cfg["target"]) < 1:
         raise ValueError(f"target must be in (0, 1), got {cfg['target']}")
+    if not float(cfg.get("held_out_scale", 0)) >= 0:
+        raise ValueError(f"held_out_scale must be >= 0, got {cfg['held_out_scale']}")
     if not 0.5 <= float(cfg["confidence"]) < 1:
         raise ValueError(f"confidence must be in [0.5, 1), got {cfg['confidence']}")
     if cfg["sigma_rule"] not in ("ut", "gh"):

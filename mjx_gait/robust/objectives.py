@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjx_gait import search
-from mjx_gait.robust.defaults import OPTIMIZER_STREAM, floor_seed
+from mjx_gait.robust.defaults import OPTIMIZER_STREAM, error_model, floor_seed
 
 
 def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.0):
@@ -67,7 +67,8 @@ class SampledObjective:
     ``chance_weight`` [mm per unit of probability].  A design is robust-feasible when
     every g_j ≤ 0 and L ≥ target on all the floors of the set.
 
-    ``estimator="sample"``: P = ``floors`` quasi-random normal floors (``qmc_floors``),
+    ``estimator="sample"``: P = ``floors`` quasi-random samples of the run's error model
+    (``ErrorModel.sample``; for ``paper``, the floors of ``qmc_floors``),
     renewed every ``renew_every`` iterations (``stage_of`` / ``renew``, called by
     ``search.run``, which then re-scores its current and best designs on the new set).
     A design is first run on the ``screen`` most extreme floors of the set (largest
@@ -85,8 +86,9 @@ class SampledObjective:
 
         self.ev, self.unc, self.obj = evaluate, unc, obj
         self.estimator = cfg["estimator"]
-        self.mean = np.asarray(cfg["mean"], float)
-        self.sigma = np.asarray(cfg["sigma"], float)
+        self.model = error_model(cfg)  # the samples' distribution (docs/real-robot.md)
+        check_evaluator_fits(evaluate, self.model)
+        self.mean, self.sigma = self.model.mean, self.model.std
         self.gamma, self.k = float(cfg["gamma"]), float(obj.K_SIGMA)
         self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
         self.confidence = float(cfg["confidence"])
@@ -115,13 +117,14 @@ class SampledObjective:
         if self.estimator != "sample" or stage == self.stage:
             return
         seed = floor_seed(OPTIMIZER_STREAM, self.seed, stage)
-        pts = self.unc.qmc_floors(self.n_floors, self.mean, self.sigma, seed, self.ev.params)
-        # the most extreme floors first (largest normalised distance from the mean): they
+        # quasi-random in every dimension of the error model (for "paper", the points of
+        # uncertainty.qmc_floors)
+        pts = self.model.sample(self.n_floors, seed)
+        # the most extreme samples first (largest Mahalanobis distance from the mean): they
         # screen a proposal, since a gait that fails anywhere mostly fails at the tails (the
         # V of the heading); a proposal that is not rejected runs on all P, so its estimate
         # is unbiased
-        z = np.sum(((pts - self.mean) / np.where(self.sigma > 0, self.sigma, 1.0)) ** 2, axis=1)
-        self.points = pts[np.argsort(-z, kind="stable")]
+        self.points = pts[np.argsort(-self.model.distance(pts), kind="stable")]
         self.stage = stage
 
     # -- F
@@ -199,8 +202,22 @@ def stage_objective(evaluate, cfg: dict):
     "sample" and "sigma" (values only: either engine), ``robust_objective`` (FOSM, Eq. 36,
     with ``cfg["weights"]``; ``evaluate`` must give Jacobians) for "fosm"."""
     if cfg["estimator"] == "fosm":
-        return robust_objective(evaluate, cfg["mean"], cfg["sigma"], cfg["weights"], cfg["gamma"])
+        model = error_model(cfg)
+        check_evaluator_fits(evaluate, model)
+        return robust_objective(evaluate, model.mean, model.std, cfg["weights"], cfg["gamma"])
     return SampledObjective(evaluate, cfg)
+
+
+def check_evaluator_fits(evaluate, model) -> None:
+    """A one-line ``ValueError`` unless ``evaluate``'s env rows are ``model``'s columns
+    (``make_evaluator(params=model.parameters())``)."""
+    names = tuple(p.name for p in evaluate.params)
+    if names != model.columns:
+        raise ValueError(
+            f"the evaluator's parameters ({len(names)}: {', '.join(names[:3])}...) are not the "
+            f"columns of error model {model.name!r} ({model.D}); build it with "
+            "make_evaluator(params=model.parameters())"
+        )
 
 
 def estimator_record(cfg: dict) -> dict:
@@ -217,8 +234,9 @@ def estimator_record(cfg: dict) -> dict:
                    target=cfg["target"], confidence=cfg["confidence"], bound="exact",
                    chance_weight=cfg["chance_weight"])  # fmt: skip
     elif est == "sigma":
-        rec.update(floors=2 * len(cfg["mean"]) + 1 if cfg["sigma_rule"] == "ut"
-                   else 3 ** len(cfg["mean"]), sigma_rule=cfg["sigma_rule"],
+        d = error_model(cfg).D
+        rec.update(floors=2 * d + 1 if cfg["sigma_rule"] == "ut" else 3**d,
+                   sigma_rule=cfg["sigma_rule"],
                    target=cfg["target"], chance_weight=cfg["chance_weight"])  # fmt: skip
     else:
         rec["weights"] = cfg["weights"]

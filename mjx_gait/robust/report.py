@@ -71,7 +71,8 @@ def _standing(d: dict) -> float:
 
 def format_validation(v: dict) -> str:
     lines = [
-        f"Monte Carlo validation ({v['samples']} fresh common floors, seed {v['seed']}) vs FOSM; "
+        f"Monte Carlo validation ({v['samples']} fresh common samples of "
+        f"{v.get('error_model', 'the floor')}, seed {v['seed']}) vs FOSM; "
         "feasible fraction with its exact 95 % interval",
         f"{'design':14s} {'out':4s} {'unit':4s} {'FOSM mu':>9} {'FOSM sig':>9} {'MC mu':>9} "
         f"{'MC sig':>9} {'MC/FOSM':>8}",
@@ -90,6 +91,16 @@ def format_validation(v: dict) -> str:
             f"(standing {_standing(d):.3f}); MC 3sig X_d {d['mc_3sigma_x_d']:.2f} mm, "
             f"3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
         )
+    for key, h in (v.get("held_out") or {}).items():
+        lines.append(f"held out ({key.replace('_', ' ')}: {h['error_model']}, {h['samples']} fresh "
+                     "samples):")  # fmt: skip
+        for name, d in h["designs"].items():
+            lines.append(
+                f"  {name:14s} feasible {d['feasible_fraction']:.3f} "
+                f"{_interval(d['feasible_interval_95'])}(standing {d['standing_fraction']:.3f}); "
+                f"mean Y_d {_f(d['mc_mean_y_d']).strip()} mm, 3sig X_d {d['mc_3sigma_x_d']:.2f} "
+                f"mm, 3sig R_d {d['mc_3sigma_r_d']:.2f} deg"
+            )
     for n in v["notes"]:
         lines.append(f"NOTE: {n}")
     cmp = v.get("robust_vs_deterministic")

@@ -16,8 +16,8 @@ import numpy as np
 from mjx_gait import results as res
 from mjx_gait import search
 from mjx_gait.engine import Evaluator
-from mjx_gait.robust.defaults import robust_config
-from mjx_gait.robust.objectives import estimator_record, stage_objective
+from mjx_gait.robust.defaults import error_model, robust_config
+from mjx_gait.robust.objectives import check_evaluator_fits, estimator_record, stage_objective
 from mjx_gait.robust.report import format_robust_history
 from mjx_gait.robust.validation import validate
 
@@ -30,8 +30,11 @@ def pipeline(
     walker: ``cfg["extra_rounds"]``), robust search if it found a feasible design, then
     validation (paper Fig. 1); returns (the results document, wall times [s]).
 
-    ``evaluate``: the value evaluator (``engine.Evaluator``, MJX or C MuJoCo) of the
-    deterministic stage, a sample or sigma robust stage and the Monte Carlo.
+    ``evaluate``: the value evaluator (``engine.Evaluator``, MJX or C MuJoCo) whose env rows
+    are the columns of the run's error model (``make_evaluator(params=
+    robust.error_model(cfg).parameters())``; for ``paper``, the default floor) of the
+    deterministic stage (on the error-free robot, ``ErrorModel.nominal``), a sample or
+    sigma robust stage and the Monte Carlo.
     ``fosm_evaluate``: an evaluator that gives Jacobians (MJX), or a callable of no
     arguments that builds one (called at most once, only when FOSM runs: the ``fosm``
     robust stage and the validation's FOSM column); default ``evaluate`` when it gives
@@ -65,6 +68,8 @@ def pipeline(
             built.append(ev)
         return built[0]
 
+    model = error_model(cfg)
+    check_evaluator_fits(evaluate, model)
     t0 = time.perf_counter()
     walls = {}
     meta0, snap0 = resume if resume else (None, None)
@@ -76,7 +81,8 @@ def pipeline(
     common = dict(method=cfg["method"], progress=progress, checkpoint_every=checkpoint_every)
     if det is None:
         det = search.run_until_feasible(
-            deterministic_objective(evaluate, cfg["mean"], cfg["gamma"]), start,
+            # the error-free robot on the nominal floor (for "paper": the floor's mean)
+            deterministic_objective(evaluate, model.nominal, cfg["gamma"]), start,
             iterations=cfg["iterations"], seed=cfg["seed"], config=cfg,
             label="deterministic " + cfg["method"].upper(),
             checkpoint=checkpoint("deterministic"), resume=snap0, announce=echo, **common,

@@ -7,36 +7,43 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjx_gait.robust.defaults import VALIDATION_STREAM, floor_seed
+from mjx_gait.robust.defaults import VALIDATION_STREAM, error_model, floor_seed
+
+MC_CHUNK = 256  #: rollouts per evaluator call of the Monte Carlo (``uncertainty.monte_carlo``'s)
 
 
 def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
              stream: int = VALIDATION_STREAM) -> dict:  # fmt: skip
     """FOSM and Monte Carlo of each named design (common samples) → JSON-ready dict.
 
-    FOSM runs on ``evaluate`` (it must give Jacobians: MJX); the Monte Carlo on
-    ``mc_evaluate`` if given (e.g. ``make_evaluator(engine="c")``), else on ``evaluate``.
-    The ``cfg["mc_samples"]`` floors come from ``stream`` with seed ``cfg["mc_seed"]``
-    (the pipeline's validation stream; studies and tuning pass ``TUNING_STREAM``).
-    ``engine`` records the engine of each part; ``feasible_interval_95`` is the exact
-    (Clopper–Pearson) 95 % interval."""
+    FOSM runs on ``evaluate`` (it must give Jacobians: MJX), linearised at the error model's
+    mean with its σ (Eq. 36 over every column); the Monte Carlo on ``mc_evaluate`` if given
+    (e.g. ``make_evaluator(engine="c")``), else on ``evaluate``.  The ``cfg["mc_samples"]``
+    samples are independent draws of the run's error model (``ErrorModel.random``; for
+    ``paper``, the floors of ``uncertainty.sample_parameters``) from ``stream`` with seed
+    ``cfg["mc_seed"]`` (the pipeline's validation stream; studies and tuning pass
+    ``TUNING_STREAM``).  Beside them, on fresh samples of their own (``held_out``): the
+    wider held-out model (every σ × ``cfg["held_out_scale"]``; 0: none) and, when the
+    model has more than the floor, the floor alone (``floor_only``, the paper's
+    comparison).  ``engine`` records the engine of each part; ``feasible_interval_95`` is
+    the exact (Clopper–Pearson) 95 % interval."""
+    from mjx_gait import errormodel as em
     from mjx_gait import uncertainty as unc
 
+    model = error_model(cfg)
     names = list(designs)
     x = np.stack([np.asarray(designs[k], float) for k in names])
     mc_ev = mc_evaluate or evaluate
     # one design at a time: the same compiled shape as the robust SA's proposals
-    out, jac = unc.values_and_jacobians_each(x, cfg["mean"], evaluator=evaluate)
-    fo = unc.fosm_from(out, jac, cfg["mean"], cfg["sigma"], evaluate.n_output_steps)
+    out, jac = unc.values_and_jacobians_each(x, model.mean, evaluator=evaluate)
+    fo = unc.fosm_from(out, jac, model.mean, model.std, evaluate.n_output_steps)
     fseed = floor_seed(stream, cfg["mc_seed"])
-    mc = unc.monte_carlo(
-        x, cfg["mc_samples"], cfg["mean"], cfg["sigma"], fseed, evaluator=mc_ev,
-    )  # fmt: skip
-    standing = np.asarray(mc.standing_fraction)
-    n_mc = int(np.asarray(mc.values.y_d).shape[1])  # floors per design
+    mc = unc.sample_estimate(x, model.random(cfg["mc_samples"], fseed), evaluator=mc_ev,
+                             chunk=MC_CHUNK, method="monte-carlo")  # fmt: skip
+    n_mc = int(np.asarray(mc.values.y_d).shape[1])  # samples per design
     result = {"samples": int(cfg["mc_samples"]), "seed": int(cfg["mc_seed"]),
-              "floor_seed": fseed, "engine": {"fosm": evaluate.engine,
-                                              "monte_carlo": mc_ev.engine},
+              "floor_seed": fseed, "error_model": model.name,
+              "engine": {"fosm": evaluate.engine, "monte_carlo": mc_ev.engine},
               "designs": {}}  # fmt: skip
     notes = []
     for i, name in enumerate(names):
@@ -59,17 +66,24 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
                     f"{name}: MC and FOSM σ of {k} differ by more than 2x "
                     f"(MC {s_m:.3g} vs FOSM {s_f:.3g} {unc.UNITS[k]}, ratio {ratio:.2f})"
                 )
-        k_ok = int(round(float(mc.feasible_fraction[i]) * n_mc))
-        lo, hi = unc.exact_interval(k_ok, n_mc, 0.95)
-        result["designs"][name] = {
-            "outputs": rows,
-            "fosm_n_s": int(fo.n_s[i]),
-            "feasible_fraction": round(float(mc.feasible_fraction[i]), 4),
-            "feasible_interval_95": [round(float(lo), 4), round(float(hi), 4)],  # exact
-            "standing_fraction": round(float(standing[i]), 4),
-            "mc_3sigma_x_d": round(3 * float(mc.std.x_d[i]), 4),
-            "mc_3sigma_r_d": round(3 * float(mc.std.r_d[i]), 4),
-        }
+        result["designs"][name] = {"outputs": rows, "fosm_n_s": int(fo.n_s[i]),
+                                   **_mc_summary(mc, i, n_mc)}  # fmt: skip
+    held = {}
+    scale = float(cfg.get("held_out_scale", 0) or 0)
+    others = []
+    if scale > 0:
+        others.append(("wider", model.widened(scale)))
+    if not model.floor_only:
+        floor = model.only("friction", "restitution")
+        others.append(("floor_only", em.ErrorModel(floor.factors, f"{model.name} floor only")))
+    for j, (key, m) in enumerate(others, start=1):
+        seed = floor_seed(stream, cfg["mc_seed"], j)
+        est = unc.sample_estimate(x, m.random(cfg["mc_samples"], seed), evaluator=mc_ev,
+                                  chunk=MC_CHUNK, method="monte-carlo")  # fmt: skip
+        held[key] = {"error_model": m.name, "samples": int(cfg["mc_samples"]), "floor_seed": seed,
+                     "designs": {name: _mc_summary(est, i, n_mc)
+                                 for i, name in enumerate(names)}}  # fmt: skip
+    result["held_out"] = held
     result["notes"] = notes
     if "deterministic" in result["designs"] and "robust" in result["designs"]:
         a, b = result["designs"]["deterministic"], result["designs"]["robust"]
@@ -79,6 +93,23 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
             "mc_3sigma_r_d_not_higher": b["mc_3sigma_r_d"] <= a["mc_3sigma_r_d"],
         }
     return result
+
+
+def _mc_summary(mc, i: int, n: int) -> dict:
+    """Design ``i`` of a Monte Carlo ``Estimate`` on ``n`` samples: feasible fraction with
+    its exact 95 % interval, standing fraction, mean Y_d, 3σ of X_d and R_d."""
+    from mjx_gait import uncertainty as unc
+
+    k_ok = int(round(float(mc.feasible_fraction[i]) * n))
+    lo, hi = unc.exact_interval(k_ok, n, 0.95)
+    return {
+        "feasible_fraction": round(float(mc.feasible_fraction[i]), 4),
+        "feasible_interval_95": [round(float(lo), 4), round(float(hi), 4)],  # exact
+        "standing_fraction": round(float(np.asarray(mc.standing_fraction)[i]), 4),
+        "mc_mean_y_d": _num(mc.mean.y_d[i]),
+        "mc_3sigma_x_d": round(3 * float(mc.std.x_d[i]), 4),
+        "mc_3sigma_r_d": round(3 * float(mc.std.r_d[i]), 4),
+    }
 
 
 def _num(v):
