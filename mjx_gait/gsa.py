@@ -26,17 +26,10 @@ sampled in its own space.  Morris samples the quantile range [tail, 1 − tail] 
 1 would be ±∞ for a normal); its μ* is in output units per sweep of that range (SALib's
 Δy/Δ with Δ a fraction of the range).
 
-The command planned on top of this (issue 25, not written yet)::
-
-    python -m mjx_gait.sensitivity --design D [--uncertainty hobby|paper|FILE]
-
-    model = errormodel.load(args.uncertainty)
-    f = lambda X: stack(y_d, x_d, r_d, feasible)(evaluator(design, X))  # one batched call
-    s = sobol_indices(f, model, n=256, outputs=("y_d", "x_d", "r_d", "feasible"))
-    m = morris_screen(f, model, trajectories=32, outputs=...)
-    t = tolerance(lambda X: f(X)[:, 3], model, n=1024)
-    # table (s.ranking(...)), bar figure of s.S1/s.ST, tolerance table, results JSON
-    # (s.to_dict(), m.to_dict(), [r.to_dict() for r in t], model.to_dict())
+On top of these, ``design_outputs`` makes ``f`` of one design from an evaluator (either
+engine, built with ``make_evaluator(params=model.parameters())``) and ``analyse`` runs the
+three for a design; ``python -m mjx_gait.sensitivity`` (``mjx_gait.cli.sensitivity``) is the
+command around it.
 """
 
 from __future__ import annotations
@@ -402,3 +395,144 @@ def _bracket(tried: dict, holds) -> tuple:
             return lo, s
         lo = s
     return lo, None
+
+
+# ------------------------------------------------------------------ a design on an evaluator
+
+OUTPUT_COLUMNS = ("y_d", "x_d", "r_d", "feasible")  #: what ``design_outputs`` returns
+MC_CHUNK = 256  #: rollouts per evaluator call (one compiled shape in MJX)
+
+
+def design_outputs(evaluate, design, model: ErrorModel, chunk: int = MC_CHUNK):
+    """``f(X) -> (N, 4)``: Y_d [mm], X_d [mm], R_d [deg] and feasibility (0/1, the paper's
+    constraints on that one sample, ``objective.feasible``) of ``design`` (4, 5) [deg] on
+    the error-model samples X (N, D), as one evaluator run in calls of ``chunk`` rollouts.
+    ``evaluate``'s env rows must be ``model``'s columns (``model.parameters()``)."""
+    from mjx_gait import objective as obj
+    from mjx_gait import uncertainty as unc
+
+    names = tuple(p.name for p in evaluate.params)
+    if names != model.columns:
+        raise ValueError(f"the evaluator's {len(names)} parameters are not the {model.D} "
+                         f"columns of error model {model.name!r}: build it with "
+                         "make_evaluator(params=model.parameters())")  # fmt: skip
+    d = np.asarray(design, float)[None]
+    calls = []
+
+    def f(X):
+        out = unc.outcomes_on(evaluate, d, np.asarray(X, float), chunk)  # Outcome, (1, N)
+        calls.append(len(X))
+        ok = np.asarray(obj.feasible(out, evaluate.n_output_steps), float)
+        cols = [np.asarray(getattr(out, k), float)[0] for k in OUTPUT_COLUMNS[:3]]
+        return np.stack([*cols, ok[0]], axis=1)
+
+    f.calls = calls  # rows of each call, for the record
+    return f
+
+
+def analyse(
+    evaluate, design, model: ErrorModel, *, sobol_n: int = 128, morris_trajectories: int = 16,
+    tolerance_n: int = 256, target: float = 0.95, others: str = "zero", s_max: float = 4.0,
+    points: int = 5, rounds: int = 2, check_n: int = 256, seed: int = 0,
+) -> dict:  # fmt: skip
+    """Sobol indices per factor (``sobol_indices``, ``sobol_n`` base samples), a Morris screen
+    per column (``morris_screen``: which servo), the tolerance per factor (``tolerance``:
+    the largest σ scale at which ``design`` stays ≥ ``target`` feasible on ``tolerance_n``
+    common samples) and, for each tolerance found, a direct Monte Carlo check on
+    ``check_n`` fresh independent samples at that σ (``ErrorModel.random``; 0: none).
+    Returns a JSON-ready dict (keys ``sobol``, ``morris``, ``tolerance``, ``checks``,
+    ``error_model``, ``rollouts``)."""
+    from mjx_gait.uncertainty import exact_interval
+
+    f = design_outputs(evaluate, design, model)
+    doc = {"error_model": model.to_dict(), "outputs": list(OUTPUT_COLUMNS),
+           "units": ["mm", "mm", "deg", "1"], "seed": int(seed)}  # fmt: skip
+    doc["sobol"] = sobol_indices(f, model, n=sobol_n, seed=seed, groups="factor",
+                                 outputs=OUTPUT_COLUMNS).to_dict()  # fmt: skip
+    doc["morris"] = morris_screen(f, model, trajectories=morris_trajectories, seed=seed,
+                                  groups="column", outputs=OUTPUT_COLUMNS).to_dict()  # fmt: skip
+    tol = tolerance(lambda X: f(X)[:, 3], model, target=target, n=tolerance_n, seed=seed,
+                    others=others, s_max=s_max, points=points, rounds=rounds)  # fmt: skip
+    doc["tolerance"] = {"target": target, "others": others, "n": tolerance_n,
+                        "groups": [t.to_dict() for t in tol]}  # fmt: skip
+    checks = []
+    if check_n:
+        base = 1.0 if others == "nominal" else 0.0
+        for j, t in enumerate(tol):
+            if t.status != "ok":
+                continue
+            scale = {g: (t.scale if g == t.group else base) for g in model.factor_names}
+            X = model.random(check_n, seed=1_000_003 + 7919 * seed + j, scale=scale)
+            k = int(f(X)[:, 3].sum())
+            lo, hi = exact_interval(k, check_n, 0.95)
+            checks.append(
+                {
+                    "group": t.group,
+                    "scale": t.scale,
+                    "k": k,
+                    "n": check_n,
+                    "fraction": k / check_n,
+                    "interval_95": [float(lo), float(hi)],
+                    "tolerance_interval_95": list(t.interval),
+                    # the fresh fraction lies in the tolerance's exact 95 % interval
+                    "agrees": bool(t.interval[0] <= k / check_n <= t.interval[1]),
+                }
+            )
+    doc["checks"] = checks
+    doc["rollouts"] = int(sum(f.calls))
+    return doc
+
+
+def _sigma_text(t: dict) -> str:
+    sig = sorted(set(round(v, 4) for v in t["sigma"]))
+    text = f"{sig[0]:g}" if len(sig) == 1 else f"{sig[0]:g}..{sig[-1]:g}"
+    return f"{text} {t['unit']}"
+
+
+def tolerance_csv(doc: dict) -> str:
+    """The tolerance table of an ``analyse`` document as CSV (one row per factor)."""
+    checks = {c["group"]: c for c in doc.get("checks", [])}
+    lines = ["factor,status,scale,sigma,unit,k,n,fraction,lower_95,upper_95,"
+             "check_k,check_n,check_fraction,check_agrees"]  # fmt: skip
+    for t in doc["tolerance"]["groups"]:
+        c = checks.get(t["group"], {})
+        sig = max(t["sigma"]) if t["sigma"] else 0.0
+        row = [t["group"], t["status"], round(t["scale"], 4), round(sig, 5), t["unit"], t["k"],
+               t["n"], round(t["fraction"], 4), round(t["interval"][0], 4),
+               round(t["interval"][1], 4), c.get("k", ""), c.get("n", ""),
+               "" if not c else round(c["fraction"], 4), "" if not c else c["agrees"]]  # fmt: skip
+        lines.append(",".join(str(v) for v in row))
+    return "\n".join(lines) + "\n"
+
+
+def format_report(doc: dict) -> str:
+    """The printed report of an ``analyse`` document: Sobol indices per factor, the Morris
+    screen's largest columns, the tolerance table with its checks."""
+    s = doc["sobol"]
+    outs = s["outputs"]
+    head = f"Sobol indices (S1 / ST) per factor, {s['n_evaluations']} rollouts (N = {s['n_base']})"
+    lines = [head, f"{'factor':12s} " + " ".join(f"{o:>13s}" for o in outs)]
+    for i, name in enumerate(s["names"]):
+        cells = [f"{s['S1'][j][i]:6.2f}/{s['ST'][j][i]:5.2f}" for j in range(len(outs))]
+        lines.append(f"{name:12s} " + " ".join(f"{c:>13s}" for c in cells))
+    m = doc["morris"]
+    for out in ("r_d", "feasible"):
+        j = m["outputs"].index(out)
+        order = np.argsort(-np.asarray(m["mu_star"][j]), kind="stable")[:5]
+        top = ", ".join(f"{m['names'][i]} {m['mu_star'][j][i]:.3g}" for i in order)
+        lines.append(f"Morris mu* of {out}, largest ({m['n_evaluations']} rollouts): {top}")
+    t = doc["tolerance"]
+    checks = {c["group"]: c for c in doc.get("checks", [])}
+    lines.append(f"Tolerance: largest sigma with >= {t['target']:g} feasible on {t['n']} common "
+                 f"samples (other factors: {t['others']}); check: fresh samples there")  # fmt: skip
+    lines.append(f"{'factor':12s} {'status':13s} {'scale':>6s} {'sigma':>16s} {'feasible':>20s} "
+                 f"{'check':>22s}")  # fmt: skip
+    for g in t["groups"]:
+        c = checks.get(g["group"])
+        chk = "" if not c else (f"{c['k']}/{c['n']} = {c['fraction']:.3f} "
+                                f"{'ok' if c['agrees'] else 'OUT'}")  # fmt: skip
+        lines.append(
+            f"{g['group']:12s} {g['status']:13s} {g['scale']:6.3f} {_sigma_text(g):>16s} "
+            f"{g['k']:>4d}/{g['n']} [{g['interval'][0]:.3f}, {g['interval'][1]:.3f}] {chk:>22s}"
+        )
+    return "\n".join(lines)

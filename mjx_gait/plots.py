@@ -580,3 +580,25 @@ def write_sweep_figures(sweeps: Mapping, out_dir: str) -> list[str]:
     path = os.path.join(out_dir, SWEEPS_JSON)
     results.write_json_atomic(path, sweeps)
     return [*written, path]
+
+
+def sensitivity_figure(doc: Mapping, title: str | None = None) -> Figure:
+    """Bars of the Sobol first-order (S1) and total (ST) indices per factor, one panel per
+    output, from a ``gsa.analyse`` document (``python -m mjx_gait.sensitivity``)."""
+    s = doc["sobol"]
+    names, outs = list(s["names"]), list(s["outputs"])
+    fig = _figure(width=3.2 * len(outs), height=3.6)
+    axes = fig.subplots(1, len(outs), sharey=True)
+    x = np.arange(len(names))
+    for j, (ax, out) in enumerate(zip(np.atleast_1d(axes), outs, strict=True)):
+        ax.bar(x - 0.2, s["S1"][j], 0.4, yerr=s["S1_conf"][j], label="S1 (first order)")
+        ax.bar(x + 0.2, s["ST"][j], 0.4, yerr=s["ST_conf"][j], label="ST (total)")
+        ax.set_xticks(x)
+        ax.set_xticklabels(names, rotation=60, ha="right", fontsize=8)
+        ax.set_title(LABELS.get(out, out) if out in LABELS else out, fontsize=9)
+        ax.set_ylim(0, 1.05)
+    np.atleast_1d(axes)[0].set_ylabel("Sobol index")
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    name = doc.get("error_model", {}).get("name", "")
+    fig.suptitle(title or f"Which error matters: Sobol indices under {name}", fontsize=10)
+    return fig

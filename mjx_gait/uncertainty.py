@@ -491,7 +491,7 @@ def estimate_from(out, points, weights, n_steps: int, *, confidence: float = CON
     )  # fmt: skip
 
 
-def _outcomes_on(ev: Evaluator, d: np.ndarray, pts: np.ndarray, chunk: int | None):
+def outcomes_on(ev: Evaluator, d: np.ndarray, pts: np.ndarray, chunk: int | None):
     """Outcomes (B, P) (numpy) of designs ``d`` on the common ``pts`` (P, n_params): one
     evaluator call, or with ``chunk`` calls of at most ``chunk`` rollouts each."""
     if chunk is None:
@@ -520,7 +520,7 @@ def sample_estimate(designs, floors, *, evaluator: Evaluator | None = None,
     if pts.ndim != 2 or pts.shape[1] != ev.n_params or len(pts) == 0:
         raise ValueError(f"floors must be (P, {ev.n_params}) with P >= 1, got shape {pts.shape}")
     d = check_designs(designs, fixed_zero=False)  # the evaluator checks Eq. 22
-    out = _outcomes_on(ev, d, pts, chunk)
+    out = outcomes_on(ev, d, pts, chunk)
     return estimate_from(out, pts, None, ev.n_output_steps, confidence=confidence, method=method)
 
 

@@ -35,7 +35,7 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CLI_MD = ROOT / "docs" / "cli.md"
-COMMANDS = ("sa", "robust", "export", "video", "calibrate")
+COMMANDS = ("sa", "robust", "sensitivity", "export", "video", "calibrate")
 INHERITS = {"robust": "sa"}  # docs/cli.md: "It takes every option of `sa` above"
 
 

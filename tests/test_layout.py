@@ -13,7 +13,7 @@ import mjx_gait as mg
 from mjx_gait import gait
 
 PACKAGE = Path(mg.__file__).parent
-COMMANDS = ("mjx_gait.cli", "mjx_gait.sa", "mjx_gait.calibrate")
+COMMANDS = ("mjx_gait.cli", "mjx_gait.sa", "mjx_gait.calibrate", "mjx_gait.sensitivity")
 
 
 def _module_name(path: Path) -> str:

@@ -1,0 +1,151 @@
+"""``python -m mjx_gait.sensitivity``: which error of the robot and its floor matters for a
+design, and how far each must be trimmed (docs/real-robot.md).
+
+    python -m mjx_gait.sensitivity --design D [--uncertainty hobby|paper|FILE]
+                                   [--out runs/sensitivity] [--engine c|jax]
+                                   [--sobol-samples 128] [--morris-trajectories 16]
+                                   [--tolerance-samples 256] [--target 0.95]
+                                   [--others zero|nominal] [--check-samples 256]
+                                   [--seed 0] [--no-figures]
+
+For the design (a preset or a results file: its final best), on samples of the error model
+(default ``hobby``): Sobol first-order and total indices of Y_d, X_d, R_d and feasibility per
+factor (SALib, Saltelli sampling), a Morris screen per column (which servo), and the tolerance
+per factor: the largest σ (as a scale of the model's own) at which the design stays feasible on
+≥ --target of --tolerance-samples common samples, the other factors at their own spread
+(``--others nominal``) or at zero (``zero``, the default: each factor alone, which a
+robot with several untrimmed errors must meet for each); each tolerance found is checked by a direct
+Monte Carlo on --check-samples fresh samples at that σ.  Writes ``DIR/sensitivity.json``,
+``DIR/tolerance.csv`` and ``DIR/sensitivity.png`` (the indices as bars), each atomically.
+``--engine c`` (the default: values only, 2-3x faster than MJX on a CPU) or ``jax``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from mjx_gait.cli import ArgParser, describe, fail, load_design, positive_int
+
+PROG = "python -m mjx_gait.sensitivity"
+
+
+def parse_args(argv):
+    from mjx_gait.cli import nonnegative_int
+    from mjx_gait.cli.robust import probability
+
+    p = ArgParser(prog=PROG, description=describe(__doc__))
+    p.add_argument(
+        "--design",
+        required=True,
+        help="a preset name or a results/design JSON file (its final best)",
+    )
+    p.add_argument(
+        "--uncertainty",
+        default="hobby",
+        metavar="paper|hobby|FILE",
+        help="the error model (default hobby; docs/real-robot.md)",
+    )
+    p.add_argument("--out", default="runs/sensitivity", help="output folder")
+    p.add_argument(
+        "--engine",
+        choices=("c", "jax"),
+        default="c",
+        help="c (C MuJoCo, the default: values only, faster on a CPU) or jax (MJX)",
+    )
+    p.add_argument(
+        "--sobol-samples",
+        type=positive_int,
+        default=128,
+        help="Sobol base samples N (a power of two; N x (factors + 2) rollouts)",
+    )
+    p.add_argument(
+        "--morris-trajectories",
+        type=positive_int,
+        default=16,
+        help="Morris trajectories r (r x (columns + 1) rollouts)",
+    )
+    p.add_argument(
+        "--tolerance-samples",
+        type=positive_int,
+        default=256,
+        help="common samples of the tolerance search",
+    )
+    p.add_argument(
+        "--target",
+        type=probability,
+        default=0.95,
+        help="the feasible fraction a tolerance keeps (default 0.95)",
+    )
+    p.add_argument(
+        "--others",
+        choices=("zero", "nominal"),
+        default="zero",
+        help="the other factors during a factor's tolerance search: at zero (each factor "
+        "alone, the default) or at their own spread (nominal)",
+    )
+    p.add_argument(
+        "--check-samples",
+        type=nonnegative_int,
+        default=256,
+        help="fresh samples of the direct Monte Carlo check of each tolerance (0: none)",
+    )
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of every sample set")
+    p.add_argument("--no-figures", action="store_true", help="skip sensitivity.png")
+    args = p.parse_args(argv)
+    if args.sobol_samples < 2 or args.sobol_samples & (args.sobol_samples - 1):
+        p.error(f"--sobol-samples must be a power of two >= 2, got {args.sobol_samples}")
+    if args.morris_trajectories < 2:
+        p.error(f"--morris-trajectories must be >= 2, got {args.morris_trajectories}")
+    return args
+
+
+def main(argv=None) -> int:
+    import time
+
+    from mjx_gait import errormodel as em
+    from mjx_gait import results as res
+
+    args = parse_args(argv)
+    try:
+        model = em.load(args.uncertainty)
+        design, source = load_design(args.design)
+        os.makedirs(args.out, exist_ok=True)
+    except (ValueError, OSError) as exc:
+        return fail(PROG, exc)
+    from mjx_gait import gsa, runtime
+
+    runtime.configure()
+    from mjx_gait.evaluator import make_evaluator
+
+    evaluate = make_evaluator(engine=args.engine, params=model.parameters())
+    print(f"design: {source}; error model {model.name} ({model.D} columns); engine {args.engine}")
+    t0 = time.perf_counter()
+    try:
+        doc = gsa.analyse(
+            evaluate, design, model, sobol_n=args.sobol_samples,
+            morris_trajectories=args.morris_trajectories, tolerance_n=args.tolerance_samples,
+            target=args.target, others=args.others, check_n=args.check_samples, seed=args.seed,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - t0
+    doc = {"kind": "sensitivity", "schema_version": res.SCHEMA_VERSION, "design": design.tolist(),
+           "source": source, "engine": args.engine, "wall_s": round(wall, 1),
+           "versions": res.versions(), **doc}  # fmt: skip
+    res.write_json_atomic(os.path.join(args.out, "sensitivity.json"), doc)
+    res.write_text_atomic(os.path.join(args.out, "tolerance.csv"), gsa.tolerance_csv(doc))
+    print(gsa.format_report(doc))
+    print(f"{doc['rollouts']} rollouts in {wall:.0f} s; wrote {args.out}/sensitivity.json and "
+          "tolerance.csv")  # fmt: skip
+    if not args.no_figures:
+        try:
+            from mjx_gait import plots
+
+            path = plots.save_figure(plots.sensitivity_figure(doc),
+                                     os.path.join(args.out, "sensitivity.png"))  # fmt: skip
+            print(f"wrote {path}")
+        except Exception as exc:  # noqa: BLE001 - a figure never stops a run
+            print(f"{PROG}: warning: figure not written: {exc}", file=sys.stderr)
+    return 0
