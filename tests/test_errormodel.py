@@ -214,3 +214,45 @@ def test_only_holds_the_other_groups_at_their_nominal():
     assert alone.varying() == ("offset",)
     with pytest.raises(ValueError, match="no factor"):
         model.only("offsets")
+
+
+def test_random_samples_are_independent_draws_of_each_distribution():
+    """``random``: for ``paper``, the same numbers as ``uncertainty.sample_parameters`` (the
+    validation's floors before error models); for ``hobby``, each column's moments and the
+    latency's range; ``scale`` multiplies the deviations from the nominal."""
+    from mjx_gait import uncertainty as unc
+    from mjx_gait.params import FLOOR
+
+    paper = em.load("paper")
+    np.testing.assert_array_equal(
+        paper.random(512, 11), unc.sample_parameters(512, [0.1, 0.1], [0.01, 0.01], 11, FLOOR)
+    )
+    hobby = em.load("hobby")
+    X = hobby.random(8192, 3)
+    assert X.shape == (8192, hobby.D)
+    # 5 standard errors (34 columns; friction sits at 4.2 for this seed)
+    assert np.all(np.abs(X.mean(axis=0) - hobby.mean) < 5 * hobby.std / np.sqrt(8192))
+    np.testing.assert_allclose(X.std(axis=0), hobby.std, rtol=0.05)
+    lat = X[:, hobby.columns.index("latency")]
+    assert 0 <= lat.min() < 0.05 and 9.95 < lat.max() <= 10.0
+    np.testing.assert_array_equal(hobby.random(16, 3), X[:16])  # same seed, same draws
+    half = hobby.random(8192, 3, scale={"offset": 0.5})
+    sl = hobby.slices()["offset"]
+    np.testing.assert_allclose(half[:, sl], 0.5 * X[:, sl], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.delete(half, np.r_[sl], axis=1),
+                                  np.delete(X, np.r_[sl], axis=1))  # fmt: skip
+    assert not np.array_equal(hobby.random(16, 4), X[:16])
+
+
+def test_with_floor_replaces_the_floor_and_keeps_the_rest():
+    hobby = em.load("hobby")
+    moved = hobby.with_floor([0.2, 0.3], [0.02, 0.0])
+    mean, sigma = moved.floor()
+    np.testing.assert_array_equal(mean, [0.2, 0.3])
+    np.testing.assert_array_equal(sigma, [0.02, 0.0])
+    assert moved.columns == hobby.columns and moved.factor("offset") == hobby.factor("offset")
+    assert em.load("paper").floor_only and not hobby.floor_only
+    assert hobby.only("friction", "restitution").floor_only
+    no_floor = em.ErrorModel(tuple(f for f in hobby.factors if f.name != "friction"), "x")
+    with pytest.raises(ValueError, match="needs the floor factors friction and restitution"):
+        no_floor.floor()

@@ -1,5 +1,6 @@
 """Global sensitivity (SALib Sobol, Morris) and the tolerance search of mjx_gait.gsa on
-models whose answers are known analytically.  No JAX, no MJX."""
+models whose answers are known analytically; ``gsa.analyse`` on an analytic stand-in
+evaluator (``Evaluator.from_rollout``: JAX, no MJX)."""
 
 import numpy as np
 import pytest
@@ -231,3 +232,51 @@ def test_sobol_indices_are_reproducible():
     np.testing.assert_array_equal(a.S1_conf, b.S1_conf)
     c = gsa.sobol_indices(lambda X: X @ coef, model, n=2**9, seed=5)
     assert not np.array_equal(a.ST, c.ST)
+
+
+# ------------------------------------------------------------------ analyse on an evaluator
+# A stand-in evaluator (analytic, through Evaluator.from_rollout) on the hobby model's 34
+# columns: the heading turns 5 deg per degree of the right hip roll's centring offset and
+# nothing else matters, so feasibility (|R_d| <= 5 deg) is |offset[r_hip_roll]| <= 1 deg:
+# with σ = 0.5 s deg, P = 2 Φ(2 / s) − 1 >= 0.95 ⇔ s <= 2 / 1.96 = 1.020.
+
+
+def _offset_only_rollout(design, env):
+    import jax.numpy as jnp
+
+    from mjx_gait.outcome import Outcome
+
+    hip = env[2]  # offset[r_hip_roll] [deg], column 2 of hobby
+    return Outcome(100.0 + 0.0 * hip, 0.0 * hip, 5.0 * hip, 215.0 + 0.0 * hip,
+                   jnp.array(240, jnp.int32))  # fmt: skip
+
+
+def test_analyse_finds_the_one_error_that_matters_and_its_tolerance():
+    import mjx_gait as mg
+
+    hobby = em.load("hobby")
+    assert hobby.columns[2] == "offset[r_hip_roll]"
+    ev = mg.Evaluator.from_rollout(_offset_only_rollout, params=hobby.parameters())
+    doc = gsa.analyse(ev, mg.PRESETS["mjx-ro0"], hobby, sobol_n=256, morris_trajectories=4,
+                      tolerance_n=1024, check_n=1024, s_max=2.0)  # fmt: skip
+    s = doc["sobol"]
+    j_r, j_f = s["outputs"].index("r_d"), s["outputs"].index("feasible")
+    i_off = s["names"].index("offset")
+    for j in (j_r, j_f):
+        assert s["ST"][j][i_off] > 0.9
+        assert max(v for i, v in enumerate(s["ST"][j]) if i != i_off) < 0.05
+    m = doc["morris"]
+    mu = m["mu_star"][m["outputs"].index("r_d")]
+    assert m["names"][int(np.argmax(mu))] == "offset[r_hip_roll]"
+    tol = {t["group"]: t for t in doc["tolerance"]["groups"]}
+    assert tol["offset"]["status"] == "ok"
+    # the answer 1.020, to the grid of the second round (bracket (1, 2) / 6)
+    assert 1.020 - 1 / 6 - 1e-9 <= tol["offset"]["scale"] <= 1.020 + 0.02
+    assert tol["offset"]["sigma"][2] == pytest.approx(0.5 * tol["offset"]["scale"])
+    assert all(t["status"] == "beyond_max" for g, t in tol.items() if g != "offset")
+    (check,) = doc["checks"]
+    assert check["group"] == "offset" and check["agrees"]
+    lo, hi = check["interval_95"]
+    assert lo <= 2 * norm.cdf(2 / check["scale"]) - 1 <= hi  # the true P at that scale
+    # the report and the CSV carry the same table
+    assert "offset" in gsa.format_report(doc) and gsa.tolerance_csv(doc).count("\n") == 8

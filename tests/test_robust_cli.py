@@ -219,3 +219,134 @@ def test_a_values_only_evaluator_without_a_fosm_one_is_refused_before_any_stage(
     with pytest.raises(ValueError, match="'c' evaluator gives values only: pass fosm_evaluate="):
         robust.pipeline(evc, mg.PRESETS["mjx-sa0"], cfg, progress=False)
     evc.close()
+
+
+class _Spy:
+    """An evaluator that records the env of every call and passes it on."""
+
+    def __init__(self, ev):
+        self.ev, self.envs = ev, []
+        for k in ("engine", "gives_jacobians", "params", "n_output_steps", "n_params", "nominal"):
+            setattr(self, k, getattr(ev, k))
+
+    def __call__(self, designs, env):
+        self.envs.append(np.asarray(env, float))
+        return self.ev(designs, env)
+
+
+def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_models():
+    """``config(uncertainty="hobby")``: the deterministic stage runs the error-free robot
+    (``ErrorModel.nominal``), the robust stage the model's quasi-random samples most
+    extreme first, the validation independent samples of it, of hobby x 1.5 and of its
+    floor alone, each on fresh seeds; results record the model (C, 0.2 s horizon)."""
+    import mjx_gait as mg
+    from mjx_gait import errormodel as em
+    from mjx_gait import robust
+
+    hobby = em.load("hobby")
+    evc = mg.make_evaluator(engine="c", n_output_steps=10, params=hobby.parameters())
+    spy = _Spy(evc)
+    fosm = mg.Evaluator.from_rollout(_toy_rollout, params=hobby.parameters(), n_output_steps=10)
+    cfg = robust.config(quick=True, method="sa", iterations=1, robust_iterations=1,
+                        mc_samples=4, uncertainty="hobby")  # fmt: skip
+    assert robust.error_model(cfg).columns == hobby.columns
+    doc, _ = robust.pipeline(spy, mg.PRESETS["mjx-sa0"], cfg, progress=False,
+                             fosm_evaluate=fosm)  # fmt: skip
+    evc.close()
+    assert doc["config"]["error_model"]["name"] == "hobby"
+    assert all(e.shape == (hobby.D,) for e in spy.envs[:2])  # the deterministic stage
+    np.testing.assert_array_equal(spy.envs[0], hobby.nominal)
+    robust_envs = [e for e in spy.envs if e.ndim == 3 and e.shape[1] == robust.QUICK["screen"]]
+    pts = hobby.sample(robust.QUICK["floors"], robust.floor_seed(robust.OPTIMIZER_STREAM, 0, 0))
+    screen = pts[np.argsort(-hobby.distance(pts), kind="stable")][: robust.QUICK["screen"]]
+    np.testing.assert_array_equal(robust_envs[0][0], screen)  # most extreme first
+    v = doc["validation"]
+    assert v["error_model"] == "hobby" and v["engine"]["monte_carlo"] == "c"
+    np.testing.assert_array_equal(spy.envs[-3][0], hobby.random(4, v["floor_seed"]))
+    held = v["held_out"]
+    assert (held["wider"]["error_model"], held["floor_only"]["error_model"]) == (
+        "hobby×1.5",
+        "hobby floor only",
+    )
+    seeds = {v["floor_seed"], held["wider"]["floor_seed"], held["floor_only"]["floor_seed"]}
+    assert len(seeds) == 3
+    np.testing.assert_array_equal(spy.envs[-1][0], hobby.only("friction", "restitution").random(
+        4, held["floor_only"]["floor_seed"]))  # fmt: skip
+    for h in held.values():
+        d = h["designs"]["deterministic"]
+        lo, hi = d["feasible_interval_95"]
+        assert lo <= d["feasible_fraction"] <= hi and 0 <= d["standing_fraction"] <= 1
+    assert "held out (floor only: hobby floor only" in robust.format_validation(v)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--uncertainty", "nosuch"], "unknown error model 'nosuch': not a preset"),
+    (["--uncertainty", "missing.toml"], "error model file 'missing.toml' not found"),
+    (["--held-out-scale", "-1"], "--held-out-scale: must be >= 0"),
+])  # fmt: skip
+def test_a_bad_error_model_gets_one_line(tmp_path, args, message):
+    proc = run_module("mjx_gait.robust", *args, "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    assert message in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert not (tmp_path / "out" / "results.json").exists()
+
+
+_CLI_HOBBY = """
+import os, sys
+import mjx_gait.evaluator as E
+import mjx_gait.search as S
+from test_robust_cli import _toy_rollout
+
+real = E.make_evaluator
+def make_evaluator(model=None, **kw):  # MJX -> the analytic stand-in (no compile); C as is
+    if kw.get("engine", "jax") == "c":
+        return real(model, **kw)
+    return E.Evaluator.from_rollout(_toy_rollout, params=kw["params"])
+E.make_evaluator = make_evaluator
+stop = int(os.environ.get("STOP_AT_ROBUST_SAVE", "0"))
+saves = []
+real_save = S.save_snapshot
+def save_snapshot(path, snap, meta):  # Ctrl-C right after the stop-th robust checkpoint
+    real_save(path, snap, meta)
+    if meta["stage"] == "robust":
+        saves.append(1)
+        if len(saves) == stop:
+            raise KeyboardInterrupt
+S.save_snapshot = save_snapshot
+from mjx_gait.cli import robust
+sys.exit(robust.main(sys.argv[1:]))
+"""
+
+
+def test_a_resumed_run_with_an_error_model_is_byte_identical(tmp_path):
+    """``--uncertainty hobby --engine c`` (C MuJoCo, full 4.8 s; FOSM on an analytic
+    stand-in): stopped after its second robust checkpoint and resumed, the run writes
+    the results and tables of the uninterrupted run, byte for byte."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    def run(out, *extra, stop=0):
+        return subprocess.run(
+            [sys.executable, "-c", _CLI_HOBBY, "--uncertainty", "hobby", "--engine", "c",
+             "--quick", "--method", "sa", "--iterations", "2", "--robust-iterations", "4",
+             "--mc-samples", "4", "--checkpoint-every", "1", "--no-progress", "--no-figures",
+             "--out", str(out), *extra],
+            capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent,
+            env={**os.environ, "STOP_AT_ROBUST_SAVE": str(stop)},
+        )  # fmt: skip
+
+    ref = run(tmp_path / "ref")
+    assert ref.returncode == 0, ref.stderr
+    cut = run(tmp_path / "cut", stop=2)
+    assert cut.returncode == 130 and "--resume" in cut.stderr, cut.stderr
+    resumed = subprocess.run(
+        [sys.executable, "-c", _CLI_HOBBY, "--resume", str(tmp_path / "cut"), "--no-progress",
+         "--no-figures"], capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent,
+    )  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    doc = json.loads((tmp_path / "ref" / "results.json").read_text())
+    assert doc["config"]["error_model"]["name"] == "hobby"
+    for name in ("results.json", "tab3.csv", "tab5.csv", "tab6.csv", "validation.csv"):
+        assert (tmp_path / "ref" / name).read_bytes() == (tmp_path / "cut" / name).read_bytes()
