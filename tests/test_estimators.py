@@ -422,3 +422,26 @@ def test_an_unreachable_target_is_refused_in_one_line():
     with pytest.raises(ValueError, match=r"target 0.95 is unreachable with 8 floors at confid"):
         robust.config(quick=True, target=0.95, confidence=0.9)  # the old --quick: L <= 0.750
     assert robust.config(floors=64, confidence=0.95)["floors"] == 64  # 64/64: 0.954
+
+
+def test_bands_none_leaves_the_chance_constraint_alone():
+    """A design feasible on every floor of the set whose 3σ band of R_d is over 5°: with the
+    paper's bands it is not robust-feasible and pays their penalty; with ``bands="none"`` it
+    is, at F = −μ_Yd.  FOSM refuses "none" (its constraints are the bands)."""
+    d = np.zeros((1, 4, 5))
+    d[0, 2, 0] = 30.0  # stands up to friction 0.13
+    d[0, 1, 0] = 6.9 * (1 - 0.22) / 0.95  # slope 220 deg per unit friction
+    with_bands = robust.SampledObjective(FakeEvaluator(), cfg(floors=16, screen=16))
+    with_bands.renew(0)
+    ev = with_bands(d)
+    assert ev.outcome["feasible_fraction"][0] == 1.0  # every floor: |R_d| <= 5 deg
+    assert abs(ev.outcome["r_d"][0]) + 3 * ev.outcome["sigma_r_d"][0] > 5.0  # the band fails
+    assert not ev.feasible[0]
+    alone = robust.SampledObjective(FakeEvaluator(), cfg(floors=16, screen=16, bands="none"))
+    alone.renew(0)
+    ev2 = alone(d)
+    assert ev2.feasible[0]
+    assert ev2.value[0] == pytest.approx(-ev2.outcome["y_d"][0])
+    assert ev2.value[0] < ev.value[0]
+    with pytest.raises(ValueError, match="bands 'none' leaves FOSM no constraint"):
+        cfg(estimator="fosm", bands="none")

@@ -67,7 +67,7 @@ PROG = "python -m mjx_gait.robust"
 KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
-    "confidence", "uncertainty", "held_out_scale",
+    "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight",
 )  # fmt: skip
 
 
@@ -135,6 +135,17 @@ def parse_args(argv):
         "only; default), hobby (the floor plus per-servo centring offset, stiffness and torque, "
         "torso mass and latency) or a .toml/.json file (docs/real-robot.md); its floor is "
         "--friction/--restitution/--sigma when given, else the model's own",
+    )  # fmt: skip
+    p.add_argument(
+        "--bands", choices=robust.BANDS, default=None,
+        help="the robust stage's constraints beside the chance constraint: 3sigma (the "
+        "paper's 3-sigma bands of X_d, R_d, Z_h; default) or none (the chance constraint "
+        "alone; sample and sigma estimators)",
+    )  # fmt: skip
+    p.add_argument(
+        "--chance-weight", type=nonnegative_float, default=None,
+        help="penalty of the chance constraint's shortfall [mm per unit of probability] "
+        f"(default {robust.DEFAULTS['chance_weight']:g})",
     )  # fmt: skip
     p.add_argument(
         "--held-out-scale", type=nonnegative_float, default=None,

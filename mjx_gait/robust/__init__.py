@@ -31,6 +31,7 @@ reports), ``stages`` (``pipeline``).  Every public name is re-exported here.
 """
 
 from mjx_gait.robust.defaults import (
+    BANDS,
     DEFAULTS,
     ESTIMATORS,
     OPTIMIZER_STREAM,
@@ -68,6 +69,7 @@ from mjx_gait.robust.stages import pipeline, validated_designs
 from mjx_gait.robust.validation import validate
 
 __all__ = [
+    "BANDS",
     "DEFAULTS",
     "ESTIMATORS",
     "OPTIMIZER_STREAM",

@@ -11,6 +11,7 @@ from mjx_gait import search
 from mjx_gait.settings import RUN_DEFAULTS
 
 ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators (docs/robust.md)
+BANDS = ("3sigma", "none")  #: the robust stage's 3σ bands: the paper's, or none
 
 DEFAULTS = {
     # deterministic stage: search.DEFAULTS' method (restarts, K = 16) for
@@ -29,6 +30,10 @@ DEFAULTS = {
     "confidence": 0.8,  # one-sided confidence of L, the exact (Clopper-Pearson) bound: with
     # P = 32 only 32/32 reaches 0.95 (L = 0.2^(1/32) = 0.951; 31/32 gives 0.909)
     "chance_weight": 100.0,  # [mm per unit of probability] penalty of a shortfall
+    # the paper's 3σ bands (|μ_Xd| + 3σ_Xd ≤ 30 mm, |μ_Rd| + 3σ_Rd ≤ 5°, μ_Zh − 3σ_Zh ≥ 200 mm)
+    # beside the chance constraint ("3sigma"), or the chance constraint alone ("none"; the
+    # sampled estimators only: FOSM's constraints are the bands)
+    "bands": "3sigma",
     "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
     "mc_samples": 1024,  # validation floors, from a stream no choice ever saw
     "mc_seed": 2024,  # seed of the validation floors (common to both designs)
@@ -177,6 +182,13 @@ def check_estimator(cfg: dict) -> None:
         raise ValueError(f"held_out_scale must be >= 0, got {cfg['held_out_scale']}")
     if not 0.5 <= float(cfg["confidence"]) < 1:
         raise ValueError(f"confidence must be in [0.5, 1), got {cfg['confidence']}")
+    if cfg.get("bands", "3sigma") not in BANDS:
+        raise ValueError(f"bands must be one of {', '.join(BANDS)}, got {cfg['bands']!r}")
+    if cfg.get("bands", "3sigma") == "none" and cfg["estimator"] == "fosm":
+        raise ValueError("bands 'none' leaves FOSM no constraint (its constraints are the 3σ "
+                         "bands): use --estimator sample or sigma")  # fmt: skip
+    if not float(cfg["chance_weight"]) >= 0:
+        raise ValueError(f"chance_weight must be >= 0, got {cfg['chance_weight']}")
     if cfg["sigma_rule"] not in ("ut", "gh"):
         raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
     if cfg["estimator"] == "sample":

@@ -61,7 +61,8 @@ class SampledObjective:
     The evaluator gives values only (MJX or C MuJoCo alike).
 
     F = −μ_Yd + γ Σ_j max(g_j, 0) + w_c · max(0, target − L), where the g_j are the
-    paper's bands from the same samples (|μ_Xd| + 3σ_Xd ≤ 30 mm, |μ_Rd| + 3σ_Rd ≤ 5°,
+    paper's bands from the same samples (left out with ``bands="none"``: the chance
+    constraint alone) (|μ_Xd| + 3σ_Xd ≤ 30 mm, |μ_Rd| + 3σ_Rd ≤ 5°,
     μ_Zh − 3σ_Zh ≥ 200 mm), L the one-sided exact lower confidence bound of P(feasible)
     at ``confidence`` (``chance_lower``; falls and infeasible floors count) and w_c =
     ``chance_weight`` [mm per unit of probability].  A design is robust-feasible when
@@ -92,6 +93,7 @@ class SampledObjective:
         self.gamma, self.k = float(cfg["gamma"]), float(obj.K_SIGMA)
         self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
         self.confidence = float(cfg["confidence"])
+        self.bands = cfg.get("bands", "3sigma") == "3sigma"
         self.seed, self.every = int(cfg["seed"]), int(cfg["renew_every"])
         self.n_floors = int(cfg["floors"])
         self.screen = min(int(cfg["screen"]), self.n_floors)  # 0 < screen: checked in config
@@ -173,14 +175,13 @@ class SampledObjective:
         for e in ests:
             m, s = e.mean, e.std
             c = obj.robust_constraints(m, s, np.full(len(m.y_d), self.n), self.n, self.k)
-            band = sum(np.maximum(np.asarray(g), 0) for g in (c.g1, c.g2, c.g3))
+            gs = (c.g1, c.g2, c.g3) if self.bands else ()  # bands "none": the chance alone
+            band = sum((np.maximum(np.asarray(g), 0) for g in gs), np.zeros(len(m.y_d)))
             short = np.maximum(self.target - e.feasible_lower, 0)
             f = -m.y_d + self.gamma * band + self.weight * short
             finite = np.isfinite(f) & np.all([np.isfinite(v) for v in (*m, *s)], axis=0)
             value = np.where(finite, f, np.inf)
-            ok = (
-                finite & (np.asarray(c.g1) <= 0) & (np.asarray(c.g2) <= 0) & (np.asarray(c.g3) <= 0)
-            )
+            ok = finite & np.all([np.asarray(g) <= 0 for g in gs] or [True], axis=0)
             # robust-feasible only on the whole set: a proposal rejected on the screen never is
             ok &= (e.feasible_lower >= self.target) & (e.n == self.n_floors)
             rows.append((value, ok, e))
@@ -232,7 +233,8 @@ def estimator_record(cfg: dict) -> dict:
                    floor_seeds=[floor_seed(OPTIMIZER_STREAM, cfg["seed"], i)
                                 for i in range(stages)],
                    target=cfg["target"], confidence=cfg["confidence"], bound="exact",
-                   chance_weight=cfg["chance_weight"])  # fmt: skip
+                   chance_weight=cfg["chance_weight"],
+                   bands=cfg.get("bands", "3sigma"))  # fmt: skip
     elif est == "sigma":
         d = error_model(cfg).D
         rec.update(floors=2 * d + 1 if cfg["sigma_rule"] == "ut" else 3**d,
