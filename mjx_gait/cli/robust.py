@@ -67,7 +67,7 @@ PROG = "python -m mjx_gait.robust"
 KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
-    "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight",
+    "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
 )  # fmt: skip
 
 
@@ -135,6 +135,12 @@ def parse_args(argv):
         "only; default), hobby (the floor plus per-servo centring offset, stiffness and torque, "
         "torso mass and latency) or a .toml/.json file (docs/real-robot.md); its floor is "
         "--friction/--restitution/--sigma when given, else the model's own",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust-method", choices=search.METHODS, default=None,
+        help="the robust stage's search: sa (the paper's one-proposal SA; default) or one of "
+        "--method's batch methods, with --replicas proposals an iteration (each on --floors "
+        "samples)",
     )  # fmt: skip
     p.add_argument(
         "--bands", choices=robust.BANDS, default=None,
