@@ -433,7 +433,7 @@ def design_outputs(evaluate, design, model: ErrorModel, chunk: int = MC_CHUNK):
 def analyse(
     evaluate, design, model: ErrorModel, *, sobol_n: int = 128, morris_trajectories: int = 16,
     tolerance_n: int = 256, target: float = 0.95, others: str = "zero", s_max: float = 4.0,
-    points: int = 5, rounds: int = 2, check_n: int = 256, seed: int = 0,
+    points: int = 5, rounds: int = 2, check_n: int = 256, seed: int = 0, echo=None,
 ) -> dict:  # fmt: skip
     """Sobol indices per factor (``sobol_indices``, ``sobol_n`` base samples), a Morris screen
     per column (``morris_screen``: which servo), the tolerance per factor (``tolerance``:
@@ -441,22 +441,29 @@ def analyse(
     common samples) and, for each tolerance found, a direct Monte Carlo check on
     ``check_n`` fresh independent samples at that σ (``ErrorModel.random``; 0: none).
     Returns a JSON-ready dict (keys ``sobol``, ``morris``, ``tolerance``, ``checks``,
-    ``error_model``, ``rollouts``)."""
+    ``error_model``, ``rollouts``).  ``echo``: called with a line as each part starts."""
     from mjx_gait.uncertainty import exact_interval
 
+    echo = echo or (lambda text: None)
     f = design_outputs(evaluate, design, model)
+    g = len(model.varying())
+    echo(f"Sobol: {sobol_n * (g + 2)} rollouts")
     doc = {"error_model": model.to_dict(), "outputs": list(OUTPUT_COLUMNS),
            "units": ["mm", "mm", "deg", "1"], "seed": int(seed)}  # fmt: skip
     doc["sobol"] = sobol_indices(f, model, n=sobol_n, seed=seed, groups="factor",
                                  outputs=OUTPUT_COLUMNS).to_dict()  # fmt: skip
+    echo(f"Morris: {morris_trajectories * (int(np.sum(model.std > 0)) + 1)} rollouts")
     doc["morris"] = morris_screen(f, model, trajectories=morris_trajectories, seed=seed,
                                   groups="column", outputs=OUTPUT_COLUMNS).to_dict()  # fmt: skip
+    echo(f"tolerance: up to {rounds} rounds of {g} factors x {points} scales x {tolerance_n} "
+         "samples")
     tol = tolerance(lambda X: f(X)[:, 3], model, target=target, n=tolerance_n, seed=seed,
                     others=others, s_max=s_max, points=points, rounds=rounds)  # fmt: skip
     doc["tolerance"] = {"target": target, "others": others, "n": tolerance_n,
                         "groups": [t.to_dict() for t in tol]}  # fmt: skip
     checks = []
     if check_n:
+        echo(f"checks: {check_n} fresh samples at each tolerance found")
         base = 1.0 if others == "nominal" else 0.0
         for j, t in enumerate(tol):
             if t.status != "ok":

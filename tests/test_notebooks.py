@@ -15,10 +15,11 @@ MIN_FIGURES = {
     "02_deterministic_sa.ipynb": 5,  # Figs. 5-9
     "03_robust.ipynb": 10,  # Figs. 10-12, Fig. 5, Figs. 13-17, FOSM vs MC
     "04_evaluator_in_your_study.ipynb": 4,  # two maps, gain sweep, MC samples
+    "05_real_robot.ipynb": 2,  # R_d samples floor vs hobby, Sobol bars
 }
 
 
-def test_the_four_notebooks_are_there():
+def test_the_five_notebooks_are_there():
     assert NAMES == sorted(MIN_FIGURES)
 
 

@@ -6,7 +6,7 @@ design, and how far each must be trimmed (docs/real-robot.md).
                                    [--sobol-samples 128] [--morris-trajectories 16]
                                    [--tolerance-samples 256] [--target 0.95]
                                    [--others zero|nominal] [--check-samples 256]
-                                   [--seed 0] [--no-figures]
+                                   [--seed 0] [--no-figures] [--no-progress]
 
 For the design (a preset or a results file: its final best), on samples of the error model
 (default ``hobby``): Sobol first-order and total indices of Y_d, X_d, R_d and feasibility per
@@ -92,6 +92,7 @@ def parse_args(argv):
     )
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of every sample set")
     p.add_argument("--no-figures", action="store_true", help="skip sensitivity.png")
+    p.add_argument("--no-progress", action="store_true", help="no line as each part starts")
     args = p.parse_args(argv)
     if args.sobol_samples < 2 or args.sobol_samples & (args.sobol_samples - 1):
         p.error(f"--sobol-samples must be a power of two >= 2, got {args.sobol_samples}")
@@ -126,6 +127,7 @@ def main(argv=None) -> int:
             evaluate, design, model, sobol_n=args.sobol_samples,
             morris_trajectories=args.morris_trajectories, tolerance_n=args.tolerance_samples,
             target=args.target, others=args.others, check_n=args.check_samples, seed=args.seed,
+            echo=None if args.no_progress else print,
         )  # fmt: skip
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
