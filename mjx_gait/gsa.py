@@ -430,64 +430,107 @@ def design_outputs(evaluate, design, model: ErrorModel, chunk: int = MC_CHUNK):
     return f
 
 
+PARTS = ("collapse", "sobol", "morris", "tolerance")  #: what ``analyse`` computes
+
+
+def _fraction(f, X) -> dict:
+    """Feasible k of n on the samples X (every constraint met) with the exact 95 % interval,
+    the mean Y_d [mm] and 3σ of R_d [deg]."""
+    from mjx_gait.uncertainty import exact_interval
+
+    y = f(X)
+    k, n = int(y[:, 3].sum()), len(X)
+    lo, hi = exact_interval(k, n, 0.95)
+    return {"k": k, "n": n, "fraction": k / n, "interval_95": [float(lo), float(hi)],
+            "mean_y_d": float(y[:, 0].mean()),
+            "3sigma_r_d": float(3 * y[:, 2].std(ddof=1))}  # fmt: skip
+
+
+def collapse_table(f, model: ErrorModel, n: int = 256, seed: int = 0) -> dict:
+    """The design (``f`` of ``design_outputs``) on ``n`` fresh independent samples of the whole
+    model, of the floor alone and of each other factor alone (``ErrorModel.only``): name →
+    feasible k of n with its exact 95 % interval, mean Y_d [mm] and 3σ of R_d [deg]."""
+    rows = {"all": model}
+    floor = [g for g in ("friction", "restitution") if g in model.factor_names]
+    if floor:
+        rows["floor only"] = model.only(*floor)
+    for g in model.varying():
+        if g not in floor:
+            rows[f"{g} only"] = model.only(g)
+    return {name: _fraction(f, m.random(n, seed=2_000_003 + 7919 * seed + i))
+            for i, (name, m) in enumerate(rows.items())}  # fmt: skip
+
+
 def analyse(
     evaluate, design, model: ErrorModel, *, sobol_n: int = 128, morris_trajectories: int = 16,
     tolerance_n: int = 256, target: float = 0.95, others: str = "zero", s_max: float = 4.0,
-    points: int = 5, rounds: int = 2, check_n: int = 256, seed: int = 0, echo=None,
+    points: int = 5, rounds: int = 2, check_n: int = 256, collapse_n: int = 256, seed: int = 0,
+    parts=PARTS, echo=None,
 ) -> dict:  # fmt: skip
-    """Sobol indices per factor (``sobol_indices``, ``sobol_n`` base samples), a Morris screen
-    per column (``morris_screen``: which servo), the tolerance per factor (``tolerance``:
-    the largest σ scale at which ``design`` stays ≥ ``target`` feasible on ``tolerance_n``
-    common samples) and, for each tolerance found, a direct Monte Carlo check on
-    ``check_n`` fresh independent samples at that σ (``ErrorModel.random``; 0: none).
-    Returns a JSON-ready dict (keys ``sobol``, ``morris``, ``tolerance``, ``checks``,
-    ``error_model``, ``rollouts``).  ``echo``: called with a line as each part starts."""
-    from mjx_gait.uncertainty import exact_interval
+    """For ``design`` under ``model``, the ``parts`` (default all of ``PARTS``):
 
+    - ``collapse``: ``collapse_table`` on ``collapse_n`` fresh samples (the whole model, the
+      floor alone, each factor alone);
+    - ``sobol``: Sobol indices per factor (``sobol_indices``, ``sobol_n`` base samples);
+    - ``morris``: a Morris screen per column (``morris_screen``: which servo);
+    - ``tolerance``: per factor, the largest σ scale at which the design stays ≥ ``target``
+      feasible on ``tolerance_n`` common samples (``tolerance``; ``others`` "zero": that factor
+      alone), and for each tolerance found, a direct Monte Carlo check on ``check_n`` fresh
+      independent samples at that σ (``ErrorModel.random``; 0: none).
+
+    Returns a JSON-ready dict (keys ``error_model``, ``rollouts`` and one per part; the
+    tolerance's checks under ``checks``).  ``echo``: called with a line as each part starts."""
+    unknown = set(parts) - set(PARTS)
+    if unknown or not parts:
+        raise ValueError(f"parts must be some of {', '.join(PARTS)}, got {list(parts)}")
     echo = echo or (lambda text: None)
     f = design_outputs(evaluate, design, model)
     g = len(model.varying())
-    echo(f"Sobol: {sobol_n * (g + 2)} rollouts")
     doc = {"error_model": model.to_dict(), "outputs": list(OUTPUT_COLUMNS),
-           "units": ["mm", "mm", "deg", "1"], "seed": int(seed)}  # fmt: skip
-    doc["sobol"] = sobol_indices(f, model, n=sobol_n, seed=seed, groups="factor",
-                                 outputs=OUTPUT_COLUMNS).to_dict()  # fmt: skip
-    echo(f"Morris: {morris_trajectories * (int(np.sum(model.std > 0)) + 1)} rollouts")
-    doc["morris"] = morris_screen(f, model, trajectories=morris_trajectories, seed=seed,
-                                  groups="column", outputs=OUTPUT_COLUMNS).to_dict()  # fmt: skip
-    echo(f"tolerance: up to {rounds} rounds of {g} factors x {points} scales x {tolerance_n} "
-         "samples")
-    tol = tolerance(lambda X: f(X)[:, 3], model, target=target, n=tolerance_n, seed=seed,
-                    others=others, s_max=s_max, points=points, rounds=rounds)  # fmt: skip
-    doc["tolerance"] = {"target": target, "others": others, "n": tolerance_n,
-                        "groups": [t.to_dict() for t in tol]}  # fmt: skip
-    checks = []
-    if check_n:
-        echo(f"checks: {check_n} fresh samples at each tolerance found")
-        base = 1.0 if others == "nominal" else 0.0
-        for j, t in enumerate(tol):
-            if t.status != "ok":
-                continue
-            scale = {g: (t.scale if g == t.group else base) for g in model.factor_names}
-            X = model.random(check_n, seed=1_000_003 + 7919 * seed + j, scale=scale)
-            k = int(f(X)[:, 3].sum())
-            lo, hi = exact_interval(k, check_n, 0.95)
-            checks.append(
-                {
-                    "group": t.group,
-                    "scale": t.scale,
-                    "k": k,
-                    "n": check_n,
-                    "fraction": k / check_n,
-                    "interval_95": [float(lo), float(hi)],
-                    "tolerance_interval_95": list(t.interval),
-                    # the fresh fraction lies in the tolerance's exact 95 % interval
-                    "agrees": bool(t.interval[0] <= k / check_n <= t.interval[1]),
-                }
-            )
-    doc["checks"] = checks
+           "units": ["mm", "mm", "deg", "1"], "seed": int(seed), "parts": list(parts)}  # fmt: skip
+    if "collapse" in parts:
+        echo(f"collapse: {collapse_n} fresh samples each of the model, the floor and {g - 2} "
+             "factors alone")  # fmt: skip
+        doc["collapse"] = {"n": collapse_n, "rows": collapse_table(f, model, collapse_n, seed)}
+    if "sobol" in parts:
+        echo(f"Sobol: {sobol_n * (g + 2)} rollouts")
+        doc["sobol"] = sobol_indices(f, model, n=sobol_n, seed=seed, groups="factor",
+                                     outputs=OUTPUT_COLUMNS).to_dict()  # fmt: skip
+    if "morris" in parts:
+        echo(f"Morris: {morris_trajectories * (int(np.sum(model.std > 0)) + 1)} rollouts")
+        doc["morris"] = morris_screen(
+            f, model, trajectories=morris_trajectories, seed=seed, groups="column",
+            outputs=OUTPUT_COLUMNS,
+        ).to_dict()  # fmt: skip
+    if "tolerance" in parts:
+        echo(f"tolerance: up to {rounds} rounds of {g} factors x {points} scales x "
+             f"{tolerance_n} samples")  # fmt: skip
+        tol = tolerance(lambda X: f(X)[:, 3], model, target=target, n=tolerance_n, seed=seed,
+                        others=others, s_max=s_max, points=points, rounds=rounds)  # fmt: skip
+        doc["tolerance"] = {"target": target, "others": others, "n": tolerance_n,
+                            "groups": [t.to_dict() for t in tol]}  # fmt: skip
+        doc["checks"] = _checks(f, model, tol, others, check_n, seed, echo)
     doc["rollouts"] = int(sum(f.calls))
     return doc
+
+
+def _checks(f, model, tol, others: str, n: int, seed: int, echo) -> list:
+    """A direct Monte Carlo on ``n`` fresh samples at each tolerance found: it "agrees" when
+    its fraction lies in the tolerance's exact 95 % interval."""
+    if not n:
+        return []
+    echo(f"checks: {n} fresh samples at each tolerance found")
+    base = 1.0 if others == "nominal" else 0.0
+    out = []
+    for j, t in enumerate(tol):
+        if t.status != "ok":
+            continue
+        scale = {g: (t.scale if g == t.group else base) for g in model.factor_names}
+        row = _fraction(f, model.random(n, seed=1_000_003 + 7919 * seed + j, scale=scale))
+        out.append({"group": t.group, "scale": t.scale, **row,
+                    "tolerance_interval_95": list(t.interval),
+                    "agrees": bool(t.interval[0] <= row["fraction"] <= t.interval[1])})  # fmt: skip
+    return out
 
 
 def _sigma_text(t: dict) -> str:
@@ -499,6 +542,8 @@ def _sigma_text(t: dict) -> str:
 def tolerance_csv(doc: dict) -> str:
     """The tolerance table of an ``analyse`` document as CSV (one row per factor)."""
     checks = {c["group"]: c for c in doc.get("checks", [])}
+    if "tolerance" not in doc:
+        return ""
     lines = ["factor,status,scale,sigma,unit,k,n,fraction,lower_95,upper_95,"
              "check_k,check_n,check_fraction,check_agrees"]  # fmt: skip
     for t in doc["tolerance"]["groups"]:
@@ -515,20 +560,33 @@ def tolerance_csv(doc: dict) -> str:
 def format_report(doc: dict) -> str:
     """The printed report of an ``analyse`` document: Sobol indices per factor, the Morris
     screen's largest columns, the tolerance table with its checks."""
-    s = doc["sobol"]
-    outs = s["outputs"]
-    head = f"Sobol indices (S1 / ST) per factor, {s['n_evaluations']} rollouts (N = {s['n_base']})"
-    lines = [head, f"{'factor':12s} " + " ".join(f"{o:>13s}" for o in outs)]
-    for i, name in enumerate(s["names"]):
-        cells = [f"{s['S1'][j][i]:6.2f}/{s['ST'][j][i]:5.2f}" for j in range(len(outs))]
-        lines.append(f"{name:12s} " + " ".join(f"{c:>13s}" for c in cells))
-    m = doc["morris"]
-    for out in ("r_d", "feasible"):
+    lines = []
+    c = doc.get("collapse")
+    if c:
+        lines.append(f"The design on {c['n']} fresh samples of each: feasible [exact 95 %], "
+                     "mean Y_d, 3sig R_d")  # fmt: skip
+        for name, r in c["rows"].items():
+            lines.append(f"  {name:18s} {r['fraction']:6.3f} [{r['interval_95'][0]:.3f}, "
+                         f"{r['interval_95'][1]:.3f}]  {r['mean_y_d']:7.1f} mm  "
+                         f"{r['3sigma_r_d']:6.1f} deg")  # fmt: skip
+    s = doc.get("sobol")
+    if s:
+        outs = s["outputs"]
+        lines.append(f"Sobol indices (S1 / ST) per factor, {s['n_evaluations']} rollouts "
+                     f"(N = {s['n_base']})")  # fmt: skip
+        lines.append(f"{'factor':12s} " + " ".join(f"{o:>13s}" for o in outs))
+        for i, name in enumerate(s["names"]):
+            cells = [f"{s['S1'][j][i]:6.2f}/{s['ST'][j][i]:5.2f}" for j in range(len(outs))]
+            lines.append(f"{name:12s} " + " ".join(f"{c:>13s}" for c in cells))
+    m = doc.get("morris")
+    for out in ("r_d", "feasible") if m else ():
         j = m["outputs"].index(out)
         order = np.argsort(-np.asarray(m["mu_star"][j]), kind="stable")[:5]
         top = ", ".join(f"{m['names'][i]} {m['mu_star'][j][i]:.3g}" for i in order)
         lines.append(f"Morris mu* of {out}, largest ({m['n_evaluations']} rollouts): {top}")
-    t = doc["tolerance"]
+    t = doc.get("tolerance")
+    if not t:
+        return "\n".join(lines)
     checks = {c["group"]: c for c in doc.get("checks", [])}
     lines.append(f"Tolerance: largest sigma with >= {t['target']:g} feasible on {t['n']} common "
                  f"samples (other factors: {t['others']}); check: fresh samples there")  # fmt: skip

@@ -278,5 +278,12 @@ def test_analyse_finds_the_one_error_that_matters_and_its_tolerance():
     assert check["group"] == "offset" and check["agrees"]
     lo, hi = check["interval_95"]
     assert lo <= 2 * norm.cdf(2 / check["scale"]) - 1 <= hi  # the true P at that scale
+    rows = doc["collapse"]["rows"]  # 256 fresh samples each
+    assert list(rows) == ["all", "floor only", "offset only", "stiffness only", "torque only",
+                          "torso_mass only", "latency only"]  # fmt: skip
+    p_true = 2 * norm.cdf(2.0) - 1  # 0.954 at hobby's own σ
+    for name in ("all", "offset only"):
+        assert rows[name]["interval_95"][0] <= p_true <= rows[name]["interval_95"][1]
+    assert all(rows[n]["fraction"] == 1.0 for n in rows if n not in ("all", "offset only"))
     # the report and the CSV carry the same table
     assert "offset" in gsa.format_report(doc) and gsa.tolerance_csv(doc).count("\n") == 8

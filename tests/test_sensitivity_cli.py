@@ -25,7 +25,7 @@ def test_bad_input_gets_one_line(tmp_path, args, message):
 def test_a_tiny_run_writes_the_indices_the_tolerances_and_the_figure(tmp_path):
     proc = run_module(
         "mjx_gait.sensitivity", "--design", "mjx-ro0", "--sobol-samples", "2",
-        "--morris-trajectories", "2", "--tolerance-samples", "4", "--check-samples", "4",
+        "--morris-trajectories", "2", "--tolerance-samples", "2", "--check-samples", "2",
         "--out", str(tmp_path), figures=True,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr

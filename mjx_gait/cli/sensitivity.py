@@ -6,18 +6,21 @@ design, and how far each must be trimmed (docs/real-robot.md).
                                    [--sobol-samples 128] [--morris-trajectories 16]
                                    [--tolerance-samples 256] [--target 0.95]
                                    [--others zero|nominal] [--check-samples 256]
+                                   [--collapse-samples 256] [--parts collapse,sobol,...]
                                    [--seed 0] [--no-figures] [--no-progress]
 
 For the design (a preset or a results file: its final best), on samples of the error model
-(default ``hobby``): Sobol first-order and total indices of Y_d, X_d, R_d and feasibility per
-factor (SALib, Saltelli sampling), a Morris screen per column (which servo), and the tolerance
-per factor: the largest σ (as a scale of the model's own) at which the design stays feasible on
-≥ --target of --tolerance-samples common samples, the other factors at their own spread
-(``--others nominal``) or at zero (``zero``, the default: each factor alone, which a
-robot with several untrimmed errors must meet for each); each tolerance found is checked by a direct
-Monte Carlo on --check-samples fresh samples at that σ.  Writes ``DIR/sensitivity.json``,
-``DIR/tolerance.csv`` and ``DIR/sensitivity.png`` (the indices as bars), each atomically.
-``--engine c`` (the default: values only, 2-3x faster than MJX on a CPU) or ``jax``.
+(default ``hobby``): the collapse table (feasible fraction on fresh samples of the whole model,
+of the floor alone and of each factor alone), Sobol first-order and total indices of Y_d, X_d,
+R_d and feasibility per factor (SALib, Saltelli sampling), a Morris screen per column (which
+servo), and the tolerance per factor: the largest σ (as a scale of the model's own) at which
+the design stays feasible on ≥ --target of --tolerance-samples common samples, the other
+factors at zero (``--others zero``, the default: each factor alone, which a robot with several
+untrimmed errors must meet for each) or at their own spread (``nominal``); each tolerance found
+is checked by a direct Monte Carlo on --check-samples fresh samples at that σ.  Writes
+``DIR/sensitivity.json``, ``DIR/tolerance.csv`` and ``DIR/sensitivity.png`` (the indices as
+bars), each atomically.  ``--engine c`` (the default: values only, 2-3x faster than MJX on a
+CPU) or ``jax``.
 """
 
 from __future__ import annotations
@@ -28,6 +31,18 @@ import sys
 from mjx_gait.cli import ArgParser, describe, fail, load_design, positive_int
 
 PROG = "python -m mjx_gait.sensitivity"
+PARTS = ("collapse", "sobol", "morris", "tolerance")  # gsa.PARTS (gsa imports scipy lazily)
+
+
+def parts_list(text: str) -> tuple:
+    """argparse type: some of ``PARTS``, comma-separated."""
+    import argparse
+
+    parts = tuple(p.strip() for p in text.split(",") if p.strip())
+    bad = [p for p in parts if p not in PARTS]
+    if bad or not parts:
+        raise argparse.ArgumentTypeError(f"must be some of {','.join(PARTS)}, got {text!r}")
+    return parts
 
 
 def parse_args(argv):
@@ -90,6 +105,19 @@ def parse_args(argv):
         default=256,
         help="fresh samples of the direct Monte Carlo check of each tolerance (0: none)",
     )
+    p.add_argument(
+        "--collapse-samples",
+        type=positive_int,
+        default=256,
+        help="fresh samples of the collapse table: the model, the floor alone and "
+        "each factor alone",
+    )
+    p.add_argument(
+        "--parts",
+        default=",".join(PARTS),
+        type=parts_list,
+        help=f"what to compute, comma-separated (default {','.join(PARTS)})",
+    )
     p.add_argument("--seed", type=nonnegative_int, default=0, help="seed of every sample set")
     p.add_argument("--no-figures", action="store_true", help="skip sensitivity.png")
     p.add_argument("--no-progress", action="store_true", help="no line as each part starts")
@@ -127,6 +155,7 @@ def main(argv=None) -> int:
             evaluate, design, model, sobol_n=args.sobol_samples,
             morris_trajectories=args.morris_trajectories, tolerance_n=args.tolerance_samples,
             target=args.target, others=args.others, check_n=args.check_samples, seed=args.seed,
+            collapse_n=args.collapse_samples, parts=args.parts,
             echo=None if args.no_progress else print,
         )  # fmt: skip
     except KeyboardInterrupt:
@@ -137,11 +166,12 @@ def main(argv=None) -> int:
            "source": source, "engine": args.engine, "wall_s": round(wall, 1),
            "versions": res.versions(), **doc}  # fmt: skip
     res.write_json_atomic(os.path.join(args.out, "sensitivity.json"), doc)
-    res.write_text_atomic(os.path.join(args.out, "tolerance.csv"), gsa.tolerance_csv(doc))
+    if "tolerance" in doc:
+        res.write_text_atomic(os.path.join(args.out, "tolerance.csv"), gsa.tolerance_csv(doc))
     print(gsa.format_report(doc))
-    print(f"{doc['rollouts']} rollouts in {wall:.0f} s; wrote {args.out}/sensitivity.json and "
-          "tolerance.csv")  # fmt: skip
-    if not args.no_figures:
+    print(f"{doc['rollouts']} rollouts in {wall:.0f} s; wrote {args.out}/sensitivity.json"
+          + (" and tolerance.csv" if "tolerance" in doc else ""))  # fmt: skip
+    if not args.no_figures and "sobol" in doc:
         try:
             from mjx_gait import plots
 
