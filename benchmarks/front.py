@@ -65,11 +65,20 @@ def main(argv=None) -> int:
             print(f"{run}: no robust stage, skipped", file=sys.stderr)
             continue
         b = rob["best"]
-        designs[os.path.basename(run.rstrip("/"))] = {
+        name = os.path.basename(run.rstrip("/"))
+        designs[name] = {
             "design": b["design"], "target": rob.get("target"), "source": run,
             "robust_feasible": bool(b["feasible"]), "iteration": b["iteration"],
             "own": {k: b["outcome"].get(k) for k in ("y_d", "feasible_fraction", "floors")},
         }  # fmt: skip
+        rows = [r for r in rob["history"] if "design" in r and not r.get("event")]
+        if rows and not b["feasible"]:  # robust-feasible once, dropped at a renewal later
+            r = rows[-1]
+            designs[f"{name}, it. {r['iteration']}"] = {
+                "design": r["design"], "target": rob.get("target"), "source": run,
+                "robust_feasible": True, "iteration": r["iteration"],
+                "own": {k: r.get(k) for k in ("y_d", "feasible_fraction", "floors")},
+            }  # fmt: skip
     x = np.stack([np.asarray(d["design"], float) for d in designs.values()])
     ev = make_evaluator(engine="c", params=model.parameters())
     seed = robust.floor_seed(robust.VALIDATION_STREAM, MC_SEED)

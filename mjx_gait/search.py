@@ -351,7 +351,8 @@ class _Loop:
         self.best_feasible = bool(first.feasible[0])
         self.best_iteration = 0
         if self.best_feasible:
-            self.history.append(dict(_row(0, first, 0), rollouts=1))
+            self.history.append(dict(_row(0, first, 0), design=res.design_list(self.start),
+                                     rollouts=1))  # fmt: skip
         self.rollouts, self.done = 1, 0
 
     def restore(self, snap: dict):
@@ -447,7 +448,10 @@ class _Loop:
         j = int(info.best_proposal)
         self.rollouts += self.k
         if bool(info.new_best_feasible):
-            self.history.append(dict(_row(it, ev, j), rollouts=self.rollouts))
+            # the design too: a robust-feasible best may be dropped at a later renewal, and a
+            # user may want any row of Tabs. 3/5 back
+            row = dict(_row(it, ev, j), design=res.design_list(xs[j]), rollouts=self.rollouts)
+            self.history.append(row)
             self.best_outcome = {n: float(v[j]) for n, v in ev.outcome.items()}
             self.best_feasible, self.best_iteration = True, it
         elif not self.best_feasible:

@@ -296,6 +296,11 @@ def test_best_of_k_is_the_min_over_every_proposal(method):
     assert out["history"][-1]["rollouts"] == 1 + 4 * rows[-1][0]
     # the best design is the proposal that scored it, and it is feasible
     assert _toy(np.asarray(out["best"]["design"])[None]).feasible[0]
+    # every row carries the design that scored it (the last one: the best)
+    for r in out["history"]:
+        ev = _toy(np.asarray(r["design"])[None])
+        assert ev.feasible[0] and float(ev.value[0]) == pytest.approx(r["objective"], abs=1e-4)
+    assert out["history"][-1]["design"] == out["best"]["design"]
 
 
 @pytest.mark.parametrize("method", ["chains", "pt", "cmaes"])
