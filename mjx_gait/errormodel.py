@@ -477,7 +477,7 @@ class ErrorModel:
         floor = tuple(
             make_factor(name, {"distribution": "normal", "mean": float(mean[i]),
                                "sigma": float(sigma[i]), "source": "the command's floor"},
-                        where=f"error model {self.name!r}")
+                        where=f"error model {self.name!r}: ")
             for i, name in enumerate(("friction", "restitution"))
         )  # fmt: skip
         rest = tuple(f for f in self.factors if f.name not in ("friction", "restitution"))

@@ -182,6 +182,7 @@ def given_config(args) -> dict:
 
 def main(argv=None) -> int:
     from mjx_gait import checkpoint as ckpt
+    from mjx_gait import floor as floor_lib
     from mjx_gait import results as res
 
     args = parse_args(argv)
@@ -190,6 +191,7 @@ def main(argv=None) -> int:
         cfg, stored = resolve(robust.config(complete=False), given_config(args), args, KIND,
                               PROG)  # fmt: skip
         cfg["mean"] = [cfg["friction"], cfg["restitution"]]  # U's mean is the nominal floor
+        floor_lib.check_floor(cfg["friction"], cfg["restitution"])  # its own message first
         # the error model, recorded in the config (a resumed run has it already)
         robust.attach_error_model(cfg, floor_given=robust.floor_given(cfg, given_config(args)))
         cfg = robust.complete_config(cfg)
