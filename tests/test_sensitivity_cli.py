@@ -26,12 +26,14 @@ def test_a_tiny_run_writes_the_indices_the_tolerances_and_the_figure(tmp_path):
     proc = run_module(
         "mjx_gait.sensitivity", "--design", "mjx-ro0", "--sobol-samples", "2",
         "--morris-trajectories", "2", "--tolerance-samples", "2", "--check-samples", "2",
+        "--collapse-samples", "2",
         "--out", str(tmp_path), figures=True,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "sensitivity.json").read_text())
     assert doc["kind"] == "sensitivity" and doc["engine"] == "c"
     assert doc["error_model"]["name"] == "hobby"
+    assert doc["collapse"]["n"] == 2 and list(doc["collapse"]["rows"])[:2] == ["all", "floor only"]
     assert doc["sobol"]["names"] == ["friction", "restitution", "offset", "stiffness", "torque",
                                      "torso_mass", "latency"]  # fmt: skip
     assert doc["sobol"]["n_evaluations"] == 2 * (7 + 2)
