@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     from mjx_gait.evaluator import make_evaluator
 
     model = em.load(args.uncertainty)
-    floor = model.only("friction", "restitution")
+    floor = model.floor_alone()
     designs = {}
     for spec in args.design:
         name, _, path = spec.partition("=")

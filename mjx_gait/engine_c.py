@@ -309,21 +309,16 @@ class CEvaluator(ParamsMixin):
         consecutive rows, once): ~5x faster than one batched call, whose large
         temporaries are fresh pages on every call.  The same numbers, bit for bit."""
         dt, nstep = self.info.timestep_s, out.shape[1]
-        nu = self.model.nu
-        if not self._has_controls:
-            for j, b in enumerate(rows):
-                if j == 0 or b != rows[j - 1]:
-                    u = joint_targets(designs[b], dt, nstep * dt)  # (nstep, nu), float64
-                out[j] = u
-            return
         last = None
         for j, b in enumerate(rows):
-            c = controls_of(self.params, envs[j], nu)
-            key = (int(b), float(c.delay_s))
-            if key != last:
-                u = joint_targets(designs[b], dt, nstep * dt, float(c.delay_s))
-                last = key
-            np.add(u, c.offset_rad, out=out[j])
+            c = controls_of(self.params, envs[j], self.model.nu) if self._has_controls else None
+            delay = None if c is None else float(c.delay_s)
+            if (b, delay) != last:  # (nstep, nu), float64
+                u, last = joint_targets(designs[b], dt, nstep * dt, delay), (b, delay)
+            if c is None:
+                out[j] = u
+            else:
+                np.add(u, c.offset_rad, out=out[j])
 
     def _step_ok(self, s: np.ndarray, n_out: int):
         """``(ok, q)``: whether each of the first ``n_out`` output steps of the states

@@ -87,6 +87,12 @@ _META = ("name", "description", "version")
 _FACTOR_KEYS = {"distribution", "unit", "size", "side", "nominal", "clip", "source"}
 
 
+def _sample_count(n) -> int:
+    if int(n) != n or n < 1:
+        raise ValueError(f"samples must be a whole number >= 1, got {n}")
+    return int(n)
+
+
 def _fail(where: str, msg: str):
     raise ValueError(f"{where}: {msg}")
 
@@ -412,8 +418,7 @@ class ErrorModel:
         """(n, D) scrambled Sobol points in (0, 1) (a power of two keeps their balance)."""
         from scipy.stats import qmc
 
-        if int(n) != n or n < 1:
-            raise ValueError(f"samples must be a whole number >= 1, got {n}")
+        n = _sample_count(n)
         gen = qmc.Sobol(d=self.D, scramble=True, seed=np.random.default_rng(seed))
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", "The balance properties", UserWarning)
@@ -446,9 +451,7 @@ class ErrorModel:
         Φ(z); then scaled and clipped as ``from_unit``."""
         from scipy.stats import norm
 
-        if int(n) != n or n < 1:
-            raise ValueError(f"samples must be a whole number >= 1, got {n}")
-        z = np.random.default_rng(seed).standard_normal((int(n), self.D))
+        z = np.random.default_rng(seed).standard_normal((_sample_count(n), self.D))
         parts = []
         for f, sl in zip(self.factors, self.slices().values(), strict=True):
             p = f.params
@@ -491,6 +494,23 @@ class ErrorModel:
                   "restitution (the robust stage's floor)")  # fmt: skip
         fs = (self.factor("friction"), self.factor("restitution"))
         return np.array([f.mean()[0] for f in fs]), np.array([f.std()[0] for f in fs])
+
+    def floor_alone(self) -> ErrorModel:
+        """The model with only its floor varying (``only("friction", "restitution")``), named
+        "NAME floor only": the paper's comparison."""
+        floor = self.only(*(g for g in ("friction", "restitution") if g in self.factor_names))
+        return ErrorModel(floor.factors, f"{self.name} floor only", self.description)
+
+    def check_evaluator(self, evaluate) -> None:
+        """A one-line ``ValueError`` unless ``evaluate``'s env rows are this model's columns
+        (``make_evaluator(params=model.parameters())``)."""
+        names = tuple(p.name for p in evaluate.params)
+        if names != self.columns:
+            raise ValueError(
+                f"the evaluator's parameters ({len(names)}: {', '.join(names[:3])}...) are not "
+                f"the columns of error model {self.name!r} ({self.D}); build it with "
+                "make_evaluator(params=model.parameters())"
+            )
 
     @property
     def floor_only(self) -> bool:

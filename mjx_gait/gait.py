@@ -257,17 +257,13 @@ def joint_targets(designs, timestep_s: float = 0.001, duration_s: float = DURATI
     xp = array_namespace(designs)
     n = int(round(duration_s / timestep_s))
     poses = xp.deg2rad(key_poses(designs))  # (..., 17, 10)
-    if delay_s is not None:
-        xp = array_namespace(delay_s) if xp is np else xp
-        # position in control intervals; at delay 0 the same numbers as the plain code below
-        u = xp.maximum(np.arange(n) * (timestep_s / CONTROL_DT_S) - delay_s / CONTROL_DT_S, 0.0)
-        k0 = xp.clip(xp.floor(u).astype(np.int32), 0, N_CONTROL_POINTS - 2)
-        frac = (u - k0)[:, None].astype(poses.dtype)
-        p0 = xp.take(poses, k0, axis=-2)
-        p1 = xp.take(poses, k0 + 1, axis=-2)
-        return p0 + frac * (p1 - p0)
     u = np.arange(n) * (timestep_s / CONTROL_DT_S)  # position in control intervals
-    k0 = np.clip(np.floor(u).astype(np.int32), 0, N_CONTROL_POINTS - 2)
+    up = np  # the namespace of u: numpy unless the delay is traced
+    if delay_s is not None:  # at delay 0 the same numbers as without
+        up = array_namespace(delay_s)
+        xp = up if xp is np else xp
+        u = up.maximum(u - delay_s / CONTROL_DT_S, 0.0)
+    k0 = up.clip(up.floor(u).astype(np.int32), 0, N_CONTROL_POINTS - 2)
     frac = xp.asarray((u - k0)[:, None]).astype(poses.dtype)
     p0 = xp.take(poses, k0, axis=-2)
     p1 = xp.take(poses, k0 + 1, axis=-2)

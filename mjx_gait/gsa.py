@@ -400,22 +400,19 @@ def _bracket(tried: dict, holds) -> tuple:
 # ------------------------------------------------------------------ a design on an evaluator
 
 OUTPUT_COLUMNS = ("y_d", "x_d", "r_d", "feasible")  #: what ``design_outputs`` returns
-MC_CHUNK = 256  #: rollouts per evaluator call (one compiled shape in MJX)
 
 
-def design_outputs(evaluate, design, model: ErrorModel, chunk: int = MC_CHUNK):
+def design_outputs(evaluate, design, model: ErrorModel, chunk: int | None = None):
     """``f(X) -> (N, 4)``: Y_d [mm], X_d [mm], R_d [deg] and feasibility (0/1, the paper's
     constraints on that one sample, ``objective.feasible``) of ``design`` (4, 5) [deg] on
-    the error-model samples X (N, D), as one evaluator run in calls of ``chunk`` rollouts.
-    ``evaluate``'s env rows must be ``model``'s columns (``model.parameters()``)."""
+    the error-model samples X (N, D), as one evaluator run in calls of ``chunk`` rollouts
+    (default ``uncertainty.MC_CHUNK``).  ``evaluate``'s env rows must be ``model``'s columns
+    (``model.parameters()``)."""
     from mjx_gait import objective as obj
     from mjx_gait import uncertainty as unc
 
-    names = tuple(p.name for p in evaluate.params)
-    if names != model.columns:
-        raise ValueError(f"the evaluator's {len(names)} parameters are not the {model.D} "
-                         f"columns of error model {model.name!r}: build it with "
-                         "make_evaluator(params=model.parameters())")  # fmt: skip
+    model.check_evaluator(evaluate)
+    chunk = unc.MC_CHUNK if chunk is None else chunk
     d = np.asarray(design, float)[None]
     calls = []
 
@@ -453,7 +450,7 @@ def collapse_table(f, model: ErrorModel, n: int = 256, seed: int = 0) -> dict:
     rows = {"all": model}
     floor = [g for g in ("friction", "restitution") if g in model.factor_names]
     if floor:
-        rows["floor only"] = model.only(*floor)
+        rows["floor only"] = model.floor_alone()
     for g in model.varying():
         if g not in floor:
             rows[f"{g} only"] = model.only(g)

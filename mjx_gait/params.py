@@ -82,7 +82,7 @@ def no_controls(n_servos: int) -> Controls:
 def controls_of(params, env, n_servos: int):
     """The ``Controls`` of one env row (numpy or traced), or None when no parameter in
     ``params`` is control-side (the schedule is then the plain ``gait.joint_targets``)."""
-    if not any(p.control is not None for p in params):
+    if not has_controls(params):
         return None
     c = no_controls(n_servos)
     for i, p in enumerate(params):

@@ -41,6 +41,7 @@ from mjx_gait.evaluator import check_designs, make_evaluator
 from mjx_gait.outcome import OUTPUTS, UNITS  # noqa: F401  (UNITS re-exported)
 
 DEFAULT_SIGMA_FRACTION = 0.1  #: σ_u default = 10 % of the nominal (0.01 for the floor)
+MC_CHUNK = 256  #: rollouts per evaluator call of a Monte Carlo (one compiled shape in MJX)
 
 
 class Outputs(NamedTuple):
@@ -532,7 +533,7 @@ def monte_carlo(
     seed: int = 0,
     *,
     evaluator: Evaluator | None = None,
-    chunk: int = 256,
+    chunk: int = MC_CHUNK,
     confidence: float = CONFIDENCE,
 ) -> Estimate:
     """Monte Carlo spread of every output: ``n`` pseudo-random samples

@@ -230,7 +230,8 @@ def test_random_samples_are_independent_draws_of_each_distribution():
     hobby = em.load("hobby")
     X = hobby.random(8192, 3)
     assert X.shape == (8192, hobby.D)
-    # 5 standard errors (34 columns; friction sits at 4.2 for this seed)
+    # 5 standard errors a column: over 34 columns a false failure has probability 2e-5
+    # (friction sits at 4.2 for this seed, 4.2 being the largest of 40 seeds × 34 columns)
     assert np.all(np.abs(X.mean(axis=0) - hobby.mean) < 5 * hobby.std / np.sqrt(8192))
     np.testing.assert_allclose(X.std(axis=0), hobby.std, rtol=0.05)
     lat = X[:, hobby.columns.index("latency")]

@@ -270,7 +270,7 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     )
     seeds = {v["floor_seed"], held["wider"]["floor_seed"], held["floor_only"]["floor_seed"]}
     assert len(seeds) == 3
-    np.testing.assert_array_equal(spy.envs[-1][0], hobby.only("friction", "restitution").random(
+    np.testing.assert_array_equal(spy.envs[-1][0], hobby.floor_alone().random(
         4, held["floor_only"]["floor_seed"]))  # fmt: skip
     for h in held.values():
         d = h["designs"]["deterministic"]

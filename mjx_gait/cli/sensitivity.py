@@ -29,9 +29,9 @@ import os
 import sys
 
 from mjx_gait.cli import ArgParser, describe, fail, load_design, positive_int
+from mjx_gait.gsa import PARTS
 
 PROG = "python -m mjx_gait.sensitivity"
-PARTS = ("collapse", "sobol", "morris", "tolerance")  # gsa.PARTS (gsa imports scipy lazily)
 
 
 def parts_list(text: str) -> tuple:

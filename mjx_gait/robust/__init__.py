@@ -52,7 +52,6 @@ from mjx_gait.robust.defaults import (
 from mjx_gait.robust.objectives import (
     SampledObjective,
     chance_lower,
-    check_evaluator_fits,
     estimator_record,
     robust_objective,
     screen_rejects,
@@ -82,7 +81,6 @@ __all__ = [
     "attach_error_model",
     "chance_lower",
     "check_estimator",
-    "check_evaluator_fits",
     "complete_config",
     "config",
     "error_model",

@@ -88,7 +88,7 @@ class SampledObjective:
         self.ev, self.unc, self.obj = evaluate, unc, obj
         self.estimator = cfg["estimator"]
         self.model = error_model(cfg)  # the samples' distribution (docs/real-robot.md)
-        check_evaluator_fits(evaluate, self.model)
+        self.model.check_evaluator(evaluate)
         self.mean, self.sigma = self.model.mean, self.model.std
         self.gamma, self.k = float(cfg["gamma"]), float(obj.K_SIGMA)
         self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
@@ -204,21 +204,9 @@ def stage_objective(evaluate, cfg: dict):
     with ``cfg["weights"]``; ``evaluate`` must give Jacobians) for "fosm"."""
     if cfg["estimator"] == "fosm":
         model = error_model(cfg)
-        check_evaluator_fits(evaluate, model)
+        model.check_evaluator(evaluate)
         return robust_objective(evaluate, model.mean, model.std, cfg["weights"], cfg["gamma"])
     return SampledObjective(evaluate, cfg)
-
-
-def check_evaluator_fits(evaluate, model) -> None:
-    """A one-line ``ValueError`` unless ``evaluate``'s env rows are ``model``'s columns
-    (``make_evaluator(params=model.parameters())``)."""
-    names = tuple(p.name for p in evaluate.params)
-    if names != model.columns:
-        raise ValueError(
-            f"the evaluator's parameters ({len(names)}: {', '.join(names[:3])}...) are not the "
-            f"columns of error model {model.name!r} ({model.D}); build it with "
-            "make_evaluator(params=model.parameters())"
-        )
 
 
 def estimator_record(cfg: dict) -> dict:

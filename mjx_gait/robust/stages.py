@@ -17,7 +17,7 @@ from mjx_gait import results as res
 from mjx_gait import search
 from mjx_gait.engine import Evaluator
 from mjx_gait.robust.defaults import error_model, robust_config
-from mjx_gait.robust.objectives import check_evaluator_fits, estimator_record, stage_objective
+from mjx_gait.robust.objectives import estimator_record, stage_objective
 from mjx_gait.robust.report import format_robust_history
 from mjx_gait.robust.validation import validate
 
@@ -69,7 +69,7 @@ def pipeline(
         return built[0]
 
     model = error_model(cfg)
-    check_evaluator_fits(evaluate, model)
+    model.check_evaluator(evaluate)
     t0 = time.perf_counter()
     walls = {}
     meta0, snap0 = resume if resume else (None, None)

@@ -9,8 +9,6 @@ import numpy as np
 
 from mjx_gait.robust.defaults import VALIDATION_STREAM, error_model, floor_seed
 
-MC_CHUNK = 256  #: rollouts per evaluator call of the Monte Carlo (``uncertainty.monte_carlo``'s)
-
 
 def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
              stream: int = VALIDATION_STREAM) -> dict:  # fmt: skip
@@ -27,7 +25,6 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
     model has more than the floor, the floor alone (``floor_only``, the paper's
     comparison).  ``engine`` records the engine of each part; ``feasible_interval_95`` is
     the exact (Clopper–Pearson) 95 % interval."""
-    from mjx_gait import errormodel as em
     from mjx_gait import uncertainty as unc
 
     model = error_model(cfg)
@@ -39,7 +36,7 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
     fo = unc.fosm_from(out, jac, model.mean, model.std, evaluate.n_output_steps)
     fseed = floor_seed(stream, cfg["mc_seed"])
     mc = unc.sample_estimate(x, model.random(cfg["mc_samples"], fseed), evaluator=mc_ev,
-                             chunk=MC_CHUNK, method="monte-carlo")  # fmt: skip
+                             chunk=unc.MC_CHUNK, method="monte-carlo")  # fmt: skip
     n_mc = int(np.asarray(mc.values.y_d).shape[1])  # samples per design
     result = {"samples": int(cfg["mc_samples"]), "seed": int(cfg["mc_seed"]),
               "floor_seed": fseed, "error_model": model.name,
@@ -74,12 +71,11 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
     if scale > 0:
         others.append(("wider", model.widened(scale)))
     if not model.floor_only:
-        floor = model.only("friction", "restitution")
-        others.append(("floor_only", em.ErrorModel(floor.factors, f"{model.name} floor only")))
+        others.append(("floor_only", model.floor_alone()))
     for j, (key, m) in enumerate(others, start=1):
         seed = floor_seed(stream, cfg["mc_seed"], j)
         est = unc.sample_estimate(x, m.random(cfg["mc_samples"], seed), evaluator=mc_ev,
-                                  chunk=MC_CHUNK, method="monte-carlo")  # fmt: skip
+                                  chunk=unc.MC_CHUNK, method="monte-carlo")  # fmt: skip
         held[key] = {"error_model": m.name, "samples": int(cfg["mc_samples"]), "floor_seed": seed,
                      "designs": {name: _mc_summary(est, i, n_mc)
                                  for i, name in enumerate(names)}}  # fmt: skip
