@@ -108,8 +108,12 @@ def ev64_short():
 # from the committed seed-0 robust optimum (its results file), so that the robust stage
 # has a robust-feasible design and the tests' feasible branches run
 ROBUST_START = str(Path(__file__).parents[1] / "docs" / "robust-sample-seed0" / "results.json")
+# The value stages run in C MuJoCo (``--engine c``; FOSM and the sweeps' band stay MJX):
+# the MJX pipeline is notebook 03's and test_robust_stage_skipped_when_no_feasible_design's,
+# and C spares this run the MJX value programs (at 2, 4 and 8 rollouts) of its stages
 ROBUST_TINY = ["--quick", "--method", "sa", "--iterations", "2", "--robust-iterations", "4",
-               "--mc-samples", "4", "--checkpoint-every", "1", "--start", ROBUST_START]  # fmt: skip
+               "--mc-samples", "4", "--checkpoint-every", "1", "--start", ROBUST_START,
+               "--engine", "c"]  # fmt: skip
 
 
 def run_module(module, *args, figures=False, **kw):
@@ -168,3 +172,32 @@ _SCHEDULE = (
     (None, "notebooks"),
     ("ev32", "float32-full"),
 )
+
+
+# ``MJX_GAIT_COMPILE_LOG=FILE``: each test's tracing, lowering and XLA compile seconds in this
+# process (jax.monitoring events; CLI subprocesses not included), appended to FILE as
+# "seconds trace+lower compile nodeid" when the test ends: where the suite's compile time goes
+_COMPILE_LOG = os.environ.get("MJX_GAIT_COMPILE_LOG")
+if _COMPILE_LOG:
+    from jax import monitoring as _monitoring
+
+    _spent = {"trace": 0.0, "compile": 0.0}
+    _KINDS = {
+        "/jax/core/compile/jaxpr_trace_duration": "trace",
+        "/jax/core/compile/jaxpr_to_mlir_module_duration": "trace",
+        "/jax/core/compile/backend_compile_duration": "compile",
+    }
+
+    def _on_duration(event, seconds, **_):
+        if event in _KINDS:
+            _spent[_KINDS[event]] += seconds
+
+    _monitoring.register_event_duration_secs_listener(_on_duration)
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(item, nextitem):
+        _spent.update(trace=0.0, compile=0.0)
+        yield
+        with open(_COMPILE_LOG, "a") as f:
+            f.write(f"{_spent['trace'] + _spent['compile']:.1f} {_spent['trace']:.1f} "
+                    f"{_spent['compile']:.1f} {item.nodeid}\n")

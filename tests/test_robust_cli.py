@@ -28,7 +28,7 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     assert doc["config"]["quick"] is True and doc["config"]["mc_samples"] == 4
     det = doc["deterministic"]["best"]
     assert np.asarray(det["design"]).shape == (4, 5)
-    assert det["feasible"] is True  # --quick starts from mjx-sa0, which walks
+    assert det["feasible"] is True  # ROBUST_START (the committed robust optimum) walks
     rob = doc["robust"]["best"]
     assert np.asarray(rob["design"]).shape == (4, 5)
     assert {"y_d", "sigma_y_d", "sigma_x_d", "sigma_r_d", "sigma_z_h", "n_s"} <= set(rob["outcome"])
@@ -40,7 +40,7 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     # the tiny run starts from a robust-feasible design: the feasible branches below run
     assert rob["feasible"] and rob["outcome"]["floors"] == 8
     assert rob["outcome"]["feasible_lower"] == pytest.approx(0.2 ** (1 / 8), abs=1e-4)
-    assert (doc["deterministic"]["engine"], r["engine"]) == ("jax", "jax")
+    assert (doc["deterministic"]["engine"], r["engine"]) == ("c", "c")  # ROBUST_TINY
     assert {"feasible_fraction", "feasible_lower", "floors"} <= set(rob["outcome"])
     v = doc["validation"]
     assert v["samples"] == 4 and v["floor_seed"] not in r["floor_seeds"]
@@ -52,7 +52,7 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     k = round(v["designs"]["deterministic"]["feasible_fraction"] * 4)
     want = [round(float(x), 4) for x in unc.exact_interval(k, 4, 0.95)]
     assert v["designs"]["deterministic"]["feasible_interval_95"] == want
-    assert v["engine"] == {"fosm": "jax", "monte_carlo": "jax"}
+    assert v["engine"] == {"fosm": "jax", "monte_carlo": "c"}
     assert set(v["designs"]) == {"deterministic", "robust"}
     for name in ("tab3.csv", "tab5.csv", "tab6.csv", "validation.csv"):
         rows = list(csv.reader((out / name).open()))

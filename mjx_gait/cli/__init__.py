@@ -335,11 +335,19 @@ def load_design(spec: str, bounds: bool = True):
     return res.read_design_from(spec, bounds=bounds)
 
 
-def write_extras(args, doc: dict, out_dir: str, model, best: dict, floor, prog: str) -> None:
+def write_extras(args, doc: dict, out_dir: str, model, best: dict, floor, prog: str,
+                 engine: str = "jax") -> None:
     """Figures (unless ``--no-figures``) and the ``--video``, after the results files
-    are written: a failure here prints one line and never changes the exit status."""
+    are written: a failure here prints one line and never changes the exit status.
+    Fig. 5's trajectories are simulated in the run's ``engine`` (``--engine c``: C MuJoCo,
+    no MJX trajectory program to compile)."""
     if not args.no_figures:
-        report_figures(doc, out_dir, prog, model=model)
+        kw = {"model": model}
+        if engine == "c":
+            from mjx_gait.evaluator import make_evaluator
+
+            kw = {"evaluator": make_evaluator(model, engine="c", trajectory=True)}
+        report_figures(doc, out_dir, prog, **kw)
     if args.video:
         report_video(best["design"], os.path.join(out_dir, "walk.mp4"), prog,
                      friction=floor[0], restitution=floor[1], model=model)  # fmt: skip

@@ -240,7 +240,8 @@ def main(argv=None) -> int:
     print(robust.format_validation(doc["validation"]))
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")
-    write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG)
+    write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG,
+                 cfg["engine"])
     if not args.no_figures and robust.error_model(cfg).floor_only:
         # MJX where it was built: the sweeps then show FOSM's band too
         report_sweeps(doc, out_dir, mjx[0] if mjx else evaluate, cfg)

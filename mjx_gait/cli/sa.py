@@ -148,5 +148,5 @@ def main(argv=None) -> int:
     if out["extension"]["rounds"]:
         print(extension_line(out["extension"]))
     print(f"wrote {os.path.join(out_dir, 'results.json')}")
-    write_extras(args, doc, out_dir, model, b, floor, PROG)
+    write_extras(args, doc, out_dir, model, b, floor, PROG, cfg["engine"])
     return 0
