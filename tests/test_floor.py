@@ -68,19 +68,10 @@ def test_damping_map_monotone_and_differentiable():
     np.testing.assert_allclose(floor.damping(np.asarray(e)), np.asarray(b), rtol=1e-6)
 
 
-@pytest.mark.x64
-def test_floor_parameters_are_traced_in_mjx():
-    """jax.jacfwd sees friction and restitution through the MJX model (short drop)."""
-    m = mg.load_model()
-    info = mg.model.robot_info(m)
-    from mjx_gait.rollout import make_rollout
-
-    roll = make_rollout(m, info, jnp.float64, n_output_steps=10)
-    design = jnp.asarray(mg.PRESETS["paper-sa483"])
-    jac = jax.jacfwd(lambda env: jnp.stack(roll(design, env)[:4]))(jnp.array([0.1, 0.1]))
-    jac = np.asarray(jac)
-    assert np.all(np.isfinite(jac))
-    assert np.any(np.abs(jac[:, 0]) > 1e-3) and np.any(np.abs(jac[:, 1]) > 1e-3)
+# That jax.jacfwd sees friction and restitution through the MJX model (both columns of the
+# Jacobian non-zero) is tests/test_uncertainty.py::test_fosm_values_equal_the_evaluator_and_
+# jacobians_are_nonzero, on the float64 program that FOSM's tests compile anyway; the
+# central-difference check over the full 4.8 s is test_jacfwd_equals_central_differences_...
 
 
 def test_friction_is_the_floor_contact_friction():

@@ -160,7 +160,7 @@ def test_fosm_values_equal_the_evaluator_and_jacobians_are_nonzero(ev64_short, f
     out = ev64_short(designs, [0.1, 0.1])
     for k in unc.OUTPUTS:
         np.testing.assert_allclose(getattr(f.mean, k), np.asarray(getattr(out, k)), atol=1e-9)
-    jy = f.jacobian.y_d[:2]
+    jy = f.jacobian.y_d[:2]  # friction and restitution both reach Y_d through the MJX model
     assert jy.shape == (2, 2) and np.all(np.isfinite(jy)) and np.all(np.abs(jy) > 1e-3)
     assert np.all(np.isfinite(f.std.y_d[:2])) and np.all(f.std.y_d[:2] > 0)
 
