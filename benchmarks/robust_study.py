@@ -1,0 +1,133 @@
+"""The robust stage's settings under an error model, compared at equal wall time (issue 25,
+item 3): the search method and its width K, and the number of samples P per proposal.
+
+    python benchmarks/robust_study.py --start RUN_DIR [--start RUN_DIR ...]
+        [--config NAME=METHOD:K:P ...] [--proposals 100] [--uncertainty hobby]
+        [--target 0.9] [--bands none] [--chance-weight 1000] [--samples 256]
+        [--out runs/robust-study] [--json]
+
+Every run starts from the deterministic optimum of a robust run folder (``deterministic.best``
+of its ``results.json``, so the study needs no deterministic stage) and runs only the robust
+stage (``search.run`` on ``robust.stage_objective``, the sample estimator) in C MuJoCo, with
+the robust seed of that folder's run.  A config ``NAME=METHOD:K:P`` is a search method
+(``sa``: one proposal an iteration; a batch method: K proposals an iteration) on P samples
+per proposal; its iterations are ``--proposals`` × 32 / (K × P), so every config is handed
+the same number of proposal-samples, and its wall time is measured and printed beside the
+result (a screened proposal costs fewer rollouts, so walls differ somewhat; compare
+them).  The best design of each run (``best``, robust-feasible or not, and the last
+robust-feasible design in its history when the best is not) is then simulated on
+``--samples`` pseudo-random samples of the error model from the tuning stream
+(``robust.TUNING_STREAM``): a stream that neither the optimizer nor the pipeline's
+validation draws from, so the choice made from this table is never validated on its own
+samples.  Prints a Markdown table and writes ``study.json`` into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.dirname(HERE))
+
+DEFAULT_CONFIGS = ("sa-P32=sa:1:32", "restarts-K4-P32=restarts:4:32", "sa-P64=sa:1:64")
+MC_SEED = 2026  #: mc seed of the study's samples, in the tuning stream
+
+
+def _parse_config(spec: str):
+    name, _, rest = spec.partition("=")
+    parts = rest.split(":")
+    if not name or len(parts) != 3:
+        raise SystemExit(f"robust_study: --config must be NAME=METHOD:K:P, got {spec!r}")
+    return name, parts[0], int(parts[1]), int(parts[2])
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--start", action="append", required=True,
+                   help="a robust run folder whose deterministic best is the start")
+    p.add_argument("--config", action="append", default=None, help="NAME=METHOD:K:P")
+    p.add_argument("--proposals", type=int, default=100,
+                   help="budget: proposals of 32 samples each (equal for every config)")
+    p.add_argument("--uncertainty", default="hobby")
+    p.add_argument("--target", type=float, default=0.9)
+    p.add_argument("--confidence", type=float, default=0.9)
+    p.add_argument("--bands", default="none")
+    p.add_argument("--chance-weight", type=float, default=1000.0)
+    p.add_argument("--samples", type=int, default=256)
+    p.add_argument("--out", default="runs/robust-study")
+    p.add_argument("--json", action="store_true")
+    args = p.parse_args(argv)
+    configs = [_parse_config(s) for s in (args.config or DEFAULT_CONFIGS)]
+
+    import numpy as np
+
+    from mjx_gait import errormodel as em
+    from mjx_gait import results as res
+    from mjx_gait import robust, search
+    from mjx_gait import uncertainty as unc
+    from mjx_gait.evaluator import make_evaluator
+    from mjx_gait.robust.objectives import stage_objective
+
+    model = em.load(args.uncertainty)
+    ev = make_evaluator(engine="c", params=model.parameters())
+    samples = model.random(args.samples, robust.floor_seed(robust.TUNING_STREAM, MC_SEED))
+    rows = []
+    for run in args.start:
+        doc = res.load_results(os.path.join(run, "results.json"))
+        start = np.asarray(doc["deterministic"]["best"]["design"], float)
+        seed = int(doc["config"]["seed"])
+        for name, method, k, n_floors in configs:
+            iterations = max(1, round(args.proposals * 32 / (k * n_floors)))
+            cfg = robust.config(
+                seed=seed, uncertainty=args.uncertainty, robust_method=method, replicas=k,
+                floors=n_floors, screen=min(8, n_floors), robust_iterations=iterations,
+                target=args.target, confidence=args.confidence, bands=args.bands,
+                chance_weight=args.chance_weight, engine="c",
+            )  # fmt: skip
+            t0 = time.perf_counter()
+            rob = search.run(
+                stage_objective(ev, cfg), start, method=method, iterations=iterations,
+                seed=seed + 1, config=robust.robust_config(cfg), progress=False,
+            )  # fmt: skip
+            wall = time.perf_counter() - t0
+            found = [r for r in rob["history"] if "design" in r and not r.get("event")]
+            picks = {"best": (rob["best"]["design"], bool(rob["best"]["feasible"]))}
+            if found and not rob["best"]["feasible"]:
+                picks["last robust-feasible"] = (found[-1]["design"], True)
+            for pick, (design, own) in picks.items():
+                est = unc.sample_estimate(np.asarray(design, float)[None], samples,
+                                          evaluator=ev, chunk=256)  # fmt: skip
+                kf = int(round(float(est.feasible_fraction[0]) * args.samples))
+                lo, hi = unc.exact_interval(kf, args.samples, 0.95)
+                rows.append({
+                    "start": run, "seed": seed, "config": name, "method": method, "K": k,
+                    "P": n_floors, "iterations": iterations, "wall_s": round(wall, 1),
+                    "pick": pick, "robust_feasible_own": own,
+                    "design": np.asarray(design, float).round(6).tolist(),
+                    "feasible_fraction": kf / args.samples, "interval_95": [float(lo), float(hi)],
+                    "standing_fraction": float(est.standing_fraction[0]),
+                    "mean_y_d": float(est.mean.y_d[0]),
+                })  # fmt: skip
+                r = rows[-1]
+                print(f"| {os.path.basename(run.rstrip('/'))} | {name} | {iterations} | "
+                      f"{r['wall_s']:.0f} s | {pick} | {'yes' if own else 'no'} | "
+                      f"{r['feasible_fraction']:.3f} [{lo:.3f}, {hi:.3f}] | "
+                      f"{r['standing_fraction']:.3f} | {r['mean_y_d']:.1f} mm |", flush=True)
+    ev.close()
+    out = {"kind": "robust-study", "error_model": model.to_dict(), "samples": args.samples,
+           "stream": robust.TUNING_STREAM, "mc_seed": MC_SEED, "proposals": args.proposals,
+           "target": args.target, "confidence": args.confidence, "bands": args.bands,
+           "chance_weight": args.chance_weight, "rows": rows}  # fmt: skip
+    os.makedirs(args.out, exist_ok=True)
+    res.write_json_atomic(os.path.join(args.out, "study.json"), out)
+    if args.json:
+        print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
