@@ -1,5 +1,6 @@
-"""The robust stage's settings under an error model, compared at equal wall time (issue 25,
-item 3): the search method and its width K, and the number of samples P per proposal.
+"""The robust stage's settings under an error model, compared at an equal budget of
+proposal-samples, with each run's wall time beside it (issue 25, item 3): the search method
+and its width K, and the number of samples P per proposal.
 
     python benchmarks/robust_study.py --start RUN_DIR [--start RUN_DIR ...]
         [--config NAME=METHOD:K:P ...] [--proposals 100] [--uncertainty hobby]

@@ -341,13 +341,16 @@ def write_extras(args, doc: dict, out_dir: str, model, best: dict, floor, prog: 
     are written: a failure here prints one line and never changes the exit status.
     Fig. 5's trajectories are simulated in the run's ``engine`` (``--engine c``: C MuJoCo,
     no MJX trajectory program to compile)."""
-    if not args.no_figures:
-        kw = {"model": model}
-        if engine == "c":
-            from mjx_gait.evaluator import make_evaluator
+    if not args.no_figures and engine == "c":
+        from mjx_gait.evaluator import make_evaluator
 
-            kw = {"evaluator": make_evaluator(model, engine="c", trajectory=True)}
-        report_figures(doc, out_dir, prog, **kw)
+        ev = make_evaluator(model, engine="c", trajectory=True)
+        try:
+            report_figures(doc, out_dir, prog, evaluator=ev)
+        finally:
+            ev.close()  # its thread pool
+    elif not args.no_figures:
+        report_figures(doc, out_dir, prog, model=model)
     if args.video:
         report_video(best["design"], os.path.join(out_dir, "walk.mp4"), prog,
                      friction=floor[0], restitution=floor[1], model=model)  # fmt: skip
