@@ -175,15 +175,30 @@ def _sweep_values(ev, index: int, u, s, k: float, n: int) -> np.ndarray:
     return x
 
 
-def _fosm_at_mean(d, u, ev):
+def _fosm_at_mean(d, u, ev, jacobians=None):
     """(Outcome (B,), Jacobian (B, 4, n)) at ``u`` by ``jax.jacfwd``, one design a call (the
-    program the robust validation has compiled already); None for a values-only engine."""
-    if not ev.gives_jacobians:
+    program the robust validation has compiled already), on ``jacobians`` if given (an
+    MJX evaluator beside a values-only ``ev``: the same parameters, horizon and model),
+    else on ``ev``; None when neither gives Jacobians."""
+    jev = ev if jacobians is None else jacobians
+    if jacobians is not None:
+        same = ([p.name for p in jacobians.params] == [p.name for p in ev.params]
+                and jacobians.n_output_steps == ev.n_output_steps)  # fmt: skip
+        if not same:
+            raise ValueError(
+                "jacobians= must have the evaluator's parameters and horizon, got "
+                f"{[p.name for p in jacobians.params]} over {jacobians.n_output_steps} steps "
+                f"against {[p.name for p in ev.params]} over {ev.n_output_steps}"
+            )
+        if not jacobians.gives_jacobians:
+            raise ValueError(f"jacobians= must give Jacobians (engine 'jax'), got "
+                             f"engine {jacobians.engine!r}")  # fmt: skip
+    if not jev.gives_jacobians:
         return None
-    return unc.values_and_jacobians_each(d, u, evaluator=ev)
+    return unc.values_and_jacobians_each(d, u, evaluator=jev)
 
 
-def _sweep(names, d, index, u, s, k, n, ev, lin) -> dict:
+def _sweep(names, d, index, u, s, k, n, ev, lin, jacobians=None) -> dict:
     """One ``parameter_sweep`` document from checked inputs; ``lin`` from ``_fosm_at_mean``."""
     x = _sweep_values(ev, index, u, s, k, n)
     p = ev.params[index]
@@ -239,6 +254,7 @@ def _sweep(names, d, index, u, s, k, n, ev, lin) -> dict:
         "n_output_steps": steps,
         "engine": ev.engine,
         "fosm": lin is not None,
+        "fosm_engine": None if lin is None else (jacobians or ev).engine,
         "fosm_note": note,
         "limits": {
             "x_d": objective.X_LIMIT_MM,
@@ -252,7 +268,7 @@ def _sweep(names, d, index, u, s, k, n, ev, lin) -> dict:
 
 def parameter_sweep(
     designs, index: int = 0, mean=None, sigma=None, k: float = 3.0, n: int = 25, *,
-    evaluator: Evaluator | None = None,
+    evaluator: Evaluator | None = None, jacobians: Evaluator | None = None,
 ) -> dict:  # fmt: skip
     """Outputs of named designs against one uncertain parameter over mean ± kσ, with
     FOSM's linear estimate at the mean: the data of ``plots.parameter_sweep_figure``.
@@ -271,6 +287,9 @@ def parameter_sweep(
       k: half-width of the sweep in σ (default ±3σ); ``n`` points (an odd ``n``
         puts the mean itself on the grid).
       evaluator: default ``uncertainty.default_evaluator()`` (float32, 4.8 s).
+      jacobians: an MJX evaluator for the FOSM side when ``evaluator`` gives values only
+        (C MuJoCo); it must have the same parameters and horizon.  ``engine`` then names
+        the samples' engine and ``fosm_engine`` the Jacobians'.
 
     Returns:
       A JSON-ready dict (non-finite numbers as None): ``parameter``, ``unit``,
@@ -284,24 +303,26 @@ def parameter_sweep(
     """
     names, d, ev, u, s = _sweep_inputs(designs, mean, sigma, evaluator)
     _sweep_values(ev, int(index), u, s, float(k), n)  # a bad argument fails before the Jacobian
-    return _sweep(names, d, int(index), u, s, float(k), n, ev, _fosm_at_mean(d, u, ev))
+    lin = _fosm_at_mean(d, u, ev, jacobians)
+    return _sweep(names, d, int(index), u, s, float(k), n, ev, lin, jacobians)
 
 
 def parameter_sweeps(
     designs, mean=None, sigma=None, *, evaluator: Evaluator | None = None, k: float = 3.0,
-    n: int = 25,
+    n: int = 25, jacobians: Evaluator | None = None,
 ) -> dict:  # fmt: skip
     """``parameter_sweep`` over every uncertain parameter of the evaluator, sharing one
     ``values_and_jacobians_each`` at the mean: the sweeps document
     ``{"kind": "sweeps", "mean", "sigma", "k", "sweeps": {parameter: data}}`` that
     ``plots.write_sweep_figures`` draws (and writes as ``sweeps.json``).  One evaluator call
     per parameter (all designs × all points); every argument is checked before any
-    rollout."""
+    rollout.  ``jacobians``: an MJX evaluator for the FOSM line when ``evaluator`` gives
+    values only (C MuJoCo): the samples run in C, the tangent at the mean in MJX."""
     names, d, ev, u, s = _sweep_inputs(designs, mean, sigma, evaluator)
     for i in range(ev.n_params):  # a bad argument fails before the Jacobian
         _sweep_values(ev, i, u, s, float(k), n)
-    lin = _fosm_at_mean(d, u, ev)
-    sweeps = {p.name: _sweep(names, d, i, u, s, float(k), n, ev, lin)
+    lin = _fosm_at_mean(d, u, ev, jacobians)
+    sweeps = {p.name: _sweep(names, d, i, u, s, float(k), n, ev, lin, jacobians)
               for i, p in enumerate(ev.params)}  # fmt: skip
     return {"kind": "sweeps", "mean": u.tolist(), "sigma": s.tolist(), "k": float(k),
             "sweeps": sweeps}  # fmt: skip
@@ -309,13 +330,14 @@ def parameter_sweeps(
 
 def write_sweep_figures(
     designs, out_dir: str, mean=None, sigma=None, *, evaluator: Evaluator | None = None,
-    k: float = 3.0, n: int = 25,
+    k: float = 3.0, n: int = 25, jacobians: Evaluator | None = None,
 ) -> list[str]:  # fmt: skip
     """``parameter_sweeps`` of named designs, drawn and written into ``out_dir`` by
     ``plots.write_sweep_figures``: ``sweep_<parameter>.png`` per uncertain parameter
     (friction, restitution) and ``sweeps.json``, each atomically.  Returns the paths
-    written (the PNGs, then the JSON)."""
+    written (the PNGs, then the JSON).  ``jacobians`` as ``parameter_sweeps``."""
     from mjx_gait import plots
 
-    doc = parameter_sweeps(designs, mean, sigma, evaluator=evaluator, k=k, n=n)
+    doc = parameter_sweeps(designs, mean, sigma, evaluator=evaluator, k=k, n=n,
+                           jacobians=jacobians)  # fmt: skip
     return plots.write_sweep_figures(doc, out_dir)

@@ -19,6 +19,7 @@ import pytest
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import device_child  # noqa: E402
+from conftest import outcome_in_batches  # noqa: E402
 
 SAME_TOL = 1e-6  # as in test_evaluator: the same arithmetic, another sharding
 
@@ -31,12 +32,15 @@ def _env(n_devices: int) -> dict:
 
 @pytest.fixture(scope="module")
 def reference(ev64_short):
-    """The 8 designs on this process's 2 devices (float64, 60 steps)."""
+    """The 8 designs on this process's 2 devices (float64, 60 steps), 2 a call: the
+    B <= 2 program every ev64_short test shares."""
     import jax
 
     assert ev64_short.n_output_steps == device_child.N_STEPS
     with jax.enable_x64(True):
-        return device_child.outcome_json(ev64_short(device_child.designs(), [0.1, 0.1]))
+        return device_child.outcome_json(
+            outcome_in_batches(ev64_short, device_child.designs(), [0.1, 0.1], batch=2)
+        )
 
 
 def _assert_same(got: dict, ref: dict, what: str):

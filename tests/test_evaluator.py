@@ -64,26 +64,43 @@ def test_float32_is_default_and_close_to_float64(ev32, mjx_full64):
     np.testing.assert_allclose(np.asarray(out.y_d), mjx_full64.y_d[:3], atol=2.0)
 
 
+# ev64_short is called at two batch sizes only, B <= 2 (one row a device) and 2 x 7 = 14
+# (seven a device: test_sweeps' grid of 2 designs x 7 points): two values programs in all
+
+
 @pytest.mark.x64
 def test_batched_equals_unbatched(ev64_short):
-    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), mg.PRESETS["paper-sa483"]])
-    env = np.array([[0.1, 0.1], [0.2, 0.3], [0.15, 0.05]])
-    batch = ev64_short(designs, env)
-    for i in range(3):
-        one = ev64_short(designs[i : i + 1], env[i : i + 1])
-        for field in ("y_d", "x_d", "r_d", "z_h"):
-            np.testing.assert_allclose(
-                np.asarray(getattr(one, field))[0],
-                np.asarray(getattr(batch, field))[i],
-                atol=SAME_TOL,
-            )
-        assert int(one.n_s[0]) == int(batch.n_s[i])
+    designs = np.stack(
+        [
+            STAND_SWAY,
+            blend(WALKER, 0.25),
+            blend(WALKER, 0.5),
+            WALKER,
+            mg.PRESETS["paper-sa483"],
+            mg.PRESETS["mjx-sa0"],
+            mg.PRESETS["mjx-ro0"],
+        ]
+    )
+    env = np.stack([[[0.1, 0.1], [0.2, 0.3]], [[0.15, 0.05], [0.08, 0.2]]] * 4)[:7]  # (7, 2, 2)
+    batch = ev64_short(designs, env)  # 14 rows
+    assert batch.y_d.shape == (7, 2)
+    for i in range(7):
+        for j in range(2):
+            one = ev64_short(designs[i : i + 1], env[i, j][None])  # padded to 2 rows
+            for field in ("y_d", "x_d", "r_d", "z_h"):
+                np.testing.assert_allclose(
+                    np.asarray(getattr(one, field))[0],
+                    np.asarray(getattr(batch, field))[i, j],
+                    atol=SAME_TOL,
+                )
+            assert int(one.n_s[0]) == int(batch.n_s[i, j])
+    assert len(set(np.asarray(batch.n_s).ravel().tolist())) > 1  # fallers and walkers
 
 
 @pytest.mark.x64
 def test_one_device_equals_two(ev64_short, devices):
     one = mg.make_evaluator(dtype=jnp.float64, n_output_steps=60, devices=devices[:1])
-    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), blend(WALKER, 0.25)])  # odd B: padding
+    designs = blend(WALKER, 0.5)[None]  # B = 1: padded to 2 rows on two devices
     a = ev64_short(designs, [0.1, 0.1])
     b = one(designs, [0.1, 0.1])
     assert ev64_short.n_devices == 2 and one.n_devices == 1
@@ -95,10 +112,11 @@ def test_one_device_equals_two(ev64_short, devices):
 @pytest.mark.x64
 def test_env_shapes_and_common_perturbations(ev64_short):
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
-    # 2 designs x 4 floors: a flat batch of 8, which tests/test_devices.py compiles too
-    floors = np.array([[0.1, 0.1], [0.12, 0.2], [0.08, 0.3], [0.11, 0.15]])
+    # 2 designs x 7 floors: a flat batch of 14, the size test_sweeps' grid compiles too
+    floors = np.array([[0.1, 0.1], [0.12, 0.2], [0.08, 0.3], [0.11, 0.15], [0.09, 0.05],
+                       [0.14, 0.1], [0.06, 0.12]])  # fmt: skip
     grid = ev64_short(designs, floors[None])  # (1, P, 2): same floors for every design
-    assert grid.y_d.shape == (2, 4)
+    assert grid.y_d.shape == (2, 7)
     per = ev64_short(designs, np.stack([floors, floors]))  # (B, P, 2)
     np.testing.assert_allclose(np.asarray(grid.y_d), np.asarray(per.y_d), atol=SAME_TOL)
     single = ev64_short(designs, floors[1])  # (2,): one floor for all
@@ -113,7 +131,7 @@ def test_evaluator_composes_under_jit(ev64_short):
 
     That program is run once: it is compiled with XLA's backend (LLVM) optimisation off,
     about 2/3 of the compile's CPU time; the traced program is the one a user's jit gets."""
-    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), blend(WALKER, 0.25)])
+    designs = np.stack([STAND_SWAY, blend(WALKER, 0.5)])
     env = np.array([0.1, 0.1])
     traced = jax.jit(lambda d, e: ev64_short(d, e).y_d).lower(designs, env)
     inside = traced.compile(compiler_options={"xla_backend_optimization_level": 0})(designs, env)

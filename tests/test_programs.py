@@ -40,10 +40,11 @@ def test_a_second_evaluator_loads_the_stored_program_and_gives_the_same_numbers(
     assert len(stored.read_bytes()) > 100  # ... and rewritten whole
     assert not list(store.glob(".tmp-*"))
 
-    # a call from inside the user's own jit is traced with it, never stored
-    f = jax.jit(lambda d, e: ev1.map(d, e).y_d)
+    # a call from inside the user's own jit is traced with it, never stored (traced only:
+    # its numbers inside a jit are test_evaluator's test_evaluator_composes_under_jit)
     d, e, _ = ev1.flatten(designs, env)
-    np.testing.assert_array_equal(np.asarray(f(d, e)), np.asarray(out1.y_d))
+    lowered = jax.jit(lambda d, e: ev1.map(d, e).y_d).lower(d, e)
+    assert lowered.out_info.shape == np.shape(out1.y_d)
     assert ev1.map.traced == 1 and len(list(store.glob("*.jaxexport"))) == 1
 
 

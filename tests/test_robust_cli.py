@@ -82,6 +82,10 @@ def test_pipeline_leaves_the_figures(tiny_run):
     sweeps = json.loads((out / "sweeps.json").read_text())
     assert set(sweeps["sweeps"]) == {"friction", "restitution"}
     assert set(sweeps["sweeps"]["friction"]["designs"]) == set(doc["validation"]["designs"])
+    # --engine c: the samples ran in C MuJoCo, the FOSM band came from MJX's Jacobians
+    for sw in sweeps["sweeps"].values():
+        assert sw["engine"] == "c" and sw["fosm"] is True
+        assert all(row["fosm"]["jacobian"] for row in sw["designs"].values())
     assert not list(out.glob(".tmp-*"))
 
 

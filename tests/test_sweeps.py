@@ -14,10 +14,8 @@ import mjx_gait as mg
 from mjx_gait import plots, study
 from mjx_gait.rollout import FLOOR, Outcome
 
-pytestmark = pytest.mark.xdist_group("sweeps")  # one worker compiles the short evaluator
-
 DESIGNS = {"deterministic": mg.PRESETS["mjx-sa0"], "robust": mg.PRESETS["mjx-ro0"]}
-SHORT = 30  #: 0.6 s rollouts: the machinery, not the gait
+SHORT = 60  #: 1.2 s rollouts (ev64_short's): the machinery, not the gait
 N = 7
 
 
@@ -61,10 +59,12 @@ def toy():
 
 
 @pytest.fixture(scope="module")
-def short():
-    """Float32 MJX evaluator over 0.6 s: one compile of the values map (2 × N rows) and
-    one of the Jacobian map (2 rows) for every MJX test here."""
-    return mg.make_evaluator(n_output_steps=SHORT)
+def short(ev64_short):
+    """The float64 MJX evaluator over 1.2 s that other files share: its values program at
+    2 × N = 14 rows (test_evaluator's grids compile it too) and its one-design Jacobian
+    program (test_uncertainty's ``fosm_short``) serve every MJX test here."""
+    assert ev64_short.n_output_steps == SHORT
+    return ev64_short
 
 
 def _line(ax, x, y):
@@ -211,6 +211,25 @@ def test_c_engine_gives_the_samples_without_a_fosm_line(tmp_path):
                    for ax in fig.axes for ln in ax.lines)  # no tangent  # fmt: skip
 
 
+@pytest.mark.x64
+def test_c_samples_with_the_mjx_tangent(short):
+    """``jacobians=``: the samples in C MuJoCo, the FOSM line from MJX's Jacobians; at the
+    mean the tangent's value is MJX's, the sample there C's: they agree within the
+    MJX-vs-C tolerance (tests/test_evaluator.py: 2 mm over 4.8 s)."""
+    ev = mg.make_evaluator(engine="c", n_output_steps=SHORT, nthread=2)
+    data = study.parameter_sweep(DESIGNS, 0, n=N, evaluator=ev, jacobians=short)
+    assert data["engine"] == "c" and data["fosm"] is True and data["fosm_engine"] == "jax"
+    for row in data["designs"].values():
+        assert row["fosm"]["mean"]["y_d"] == pytest.approx(row["outputs"]["y_d"][N // 2], abs=2.0)
+        assert abs(row["fosm"]["jacobian"]["y_d"]) > 0
+    longer = mg.make_evaluator(engine="c", n_output_steps=SHORT + 1, nthread=1)
+    with pytest.raises(ValueError, match="parameters and horizon"):
+        study.parameter_sweep(DESIGNS, 0, n=N, evaluator=longer, jacobians=short)
+    with pytest.raises(ValueError, match="must give Jacobians"):
+        study.parameter_sweep(DESIGNS, 0, n=N, evaluator=ev, jacobians=ev)
+
+
+@pytest.mark.x64
 def test_mjx_sweep_one_call_and_the_tangent_touches_the_samples_at_the_mean(short):
     ev = Counting(short)
     data = study.parameter_sweep(DESIGNS, 0, n=N, evaluator=ev)
@@ -232,6 +251,7 @@ def test_mjx_sweep_one_call_and_the_tangent_touches_the_samples_at_the_mean(shor
     assert len(fig.axes) == 3
 
 
+@pytest.mark.x64
 def test_mjx_write_sweep_figures(short, tmp_path):
     ev = Counting(short)
     out = tmp_path / "figs"

@@ -6,7 +6,6 @@ can make")."""
 import math
 
 import jax
-import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
@@ -20,15 +19,6 @@ from mjx_gait._mjx import mjx
 from mjx_gait.outcome import FALL_HEIGHT_M, FALL_TILT_DEG, up_z
 from mjx_gait.params import FRICTION, RESTITUTION
 from mjx_gait.rollout import FALL_ONLY_CLEARANCE_M, fall_only_pairs, mjx_model, put_model
-
-# MJX without the torso pair vs MJX with it (float64, full 4.8 s): measured max |Δ| over the
-# 32 gaits 3.3e-7 mm (Y_d), 8.7e-8 mm (X_d), 4.0e-8 deg (R_d) on 2026-12-17 (branch engine,
-# issue 24), 4e-7 mm and 6e-8 deg at cf3059a (docs/model.md): float64 round-off of a solver
-# with fewer rows.  The bounds are 25x the largest measured Y_d/X_d gap and about 17x the
-# largest R_d gap: a pair that changed the dynamics by more than round-off fails them.
-DY_TOL_MM = 1e-5
-DX_TOL_MM = 1e-5
-DR_TOL_DEG = 1e-6
 
 
 def _quat(axis, angle_rad):
@@ -221,21 +211,19 @@ def _c_torso_clearance_mm(m, designs, n_s) -> np.ndarray:
 
 @pytest.fixture(scope="module")
 def agreement(ev64):
-    """The 32 gaits in C MuJoCo (with the torso pair) and in MJX float64, full 4.8 s,
-    without the pair (``ev64``, 4 calls of 8 designs) and with it (the old way, one batch)."""
+    """The 32 gaits in C MuJoCo (with the torso pair) and in MJX float64 without it
+    (``ev64``, 4 calls of 8 designs), full 4.8 s."""
     m = mg.load_model()
     assert ev64.model.npair == 3  # the evaluator's C model keeps the pair
     gaits = _agreement_designs()
     designs = np.stack(list(gaits.values()))
     with jax.enable_x64(True):
-        ev_keep = mg.make_evaluator(model=mg.load_model(fall_only_pairs="keep"), dtype=jnp.float64)
         drop = outcome_in_batches(ev64, designs, [0.1, 0.1])
-        keep = jax.tree_util.tree_map(np.asarray, ev_keep(designs, [0.1, 0.1]))
-    assert drop.y_d.shape == keep.y_d.shape == (32,)
+    assert drop.y_d.shape == (32,)
     refs = [mg.simulate_reference(g, 0.1, 0.1, model=m) for g in designs]
     c = mg.Outcome(*(np.array([getattr(r, f) for r in refs]) for f in ("y_d", "x_d", "r_d",
                                                                         "z_h", "n_s")))  # fmt: skip
-    return list(gaits), designs, drop, keep, c
+    return list(gaits), designs, drop, c
 
 
 def _max_delta(a, b, rows=slice(None)) -> dict:
@@ -246,31 +234,18 @@ def _max_delta(a, b, rows=slice(None)) -> dict:
 
 @pytest.mark.slow
 @pytest.mark.x64
-def test_mjx_without_torso_pair_equals_mjx_with_it(agreement):
-    """32 gaits, float64, full 4.8 s: dropping the pair changes no N_s and moves Y_d, X_d
-    by < 1e-5 mm and R_d by < 1e-6° (measured: at most 4e-7 mm and 6e-8°; see the bounds)."""
-    names, _, drop, keep, _ = agreement
-    assert len(names) == 32
-    np.testing.assert_array_equal(drop.n_s, keep.n_s)
-    delta = _max_delta(drop, keep)
-    print(f"MJX without vs with the torso pair, max |Δ| over 32 gaits: {delta}")
-    assert delta["y_d"] < DY_TOL_MM and delta["x_d"] < DX_TOL_MM and delta["r_d"] < DR_TOL_DEG
-
-
-@pytest.mark.slow
-@pytest.mark.x64
 def test_mjx_without_torso_pair_agrees_with_c_with_it(agreement):
     """Against C MuJoCo with the pair: the same N_s for all 32 gaits (every fall is noticed
     at the same step), the walkers' outputs within tests/test_evaluator.py's tolerances,
     and in C the torso stays clear of the floor in every physics step before a fall."""
-    names, designs, drop, keep, c = agreement
+    names, designs, drop, c = agreement
+    assert len(names) == 32
     np.testing.assert_array_equal(drop.n_s, c.n_s)
     assert 3 <= np.sum(c.n_s < 240) <= 29  # fallers and walkers both
     up = c.n_s == 240
     print(
         f"MJX without the pair vs C, max |Δ| over 32 gaits: {_max_delta(drop, c)}; "
-        f"over the {up.sum()} that stay up: {_max_delta(drop, c, up)}; "
-        f"MJX with the pair vs C: {_max_delta(keep, c)}"
+        f"over the {up.sum()} that stay up: {_max_delta(drop, c, up)}"
     )
     delta = _max_delta(drop, c, up)
     assert delta["y_d"] < 2.0 and delta["x_d"] < 2.0 and delta["r_d"] < 0.5

@@ -4,12 +4,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import STAND_SWAY, WALKER, blend
+from conftest import STAND_SWAY, WALKER, blend, outcome_in_batches
 
 import mjx_gait as mg
 from mjx_gait import objective as obj
 from mjx_gait import uncertainty as unc
-from mjx_gait.rollout import FLOOR, SERVO_GAIN, Outcome, Parameter
+from mjx_gait.rollout import FLOOR, Outcome, Parameter
 
 # --------------------------------------------------------------- analytic toy
 
@@ -148,16 +148,20 @@ def test_bad_fosm_inputs_raise_value_error(ev64_short, kwargs, msg):
 
 @pytest.fixture(scope="module")
 def fosm_short(ev64_short):
-    """FOSM of two standing gaits and one that falls, in one call (one compile)."""
+    """FOSM of two standing gaits and one that falls, one design a call: the split layout
+    at B = 1, the program test_sweeps' tangents use too (one compile for both files)."""
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), mg.PRESETS["paper-sa483"]])
     with jax.enable_x64(True):
-        return designs, unc.fosm(designs, evaluator=ev64_short)
+        out, jac = unc.values_and_jacobians_each(designs, ev64_short.nominal,
+                                                 evaluator=ev64_short)  # fmt: skip
+        return designs, unc.fosm_from(out, jac, ev64_short.nominal, 0.1 * ev64_short.nominal,
+                                      ev64_short.n_output_steps)  # fmt: skip
 
 
 @pytest.mark.x64
 def test_fosm_values_equal_the_evaluator_and_jacobians_are_nonzero(ev64_short, fosm_short):
     designs, f = fosm_short
-    out = ev64_short(designs, [0.1, 0.1])
+    out = outcome_in_batches(ev64_short, designs, [0.1, 0.1], batch=2)  # B <= 2: shared
     for k in unc.OUTPUTS:
         np.testing.assert_allclose(getattr(f.mean, k), np.asarray(getattr(out, k)), atol=1e-9)
     jy = f.jacobian.y_d[:2]  # friction and restitution both reach Y_d through the MJX model
@@ -174,25 +178,30 @@ def test_fosm_of_a_fallen_design_is_infinite_not_nan(fosm_short):
 
 
 @pytest.mark.x64
-def test_a_further_parameter_leaves_the_floor_sensitivities_unchanged(ev64_short, fosm_short):
-    ev3 = mg.make_evaluator(
-        dtype=jnp.float64, n_output_steps=ev64_short.n_output_steps, params=FLOOR + (SERVO_GAIN,)
-    )
-    # the 2-parameter Jacobians of blend(WALKER, 0.5) come from fosm_short (row 1: the
-    # joint layout, already compiled); the 3-parameter ones from one design (B = 1 < the
-    # 2 devices: the split layout, one row per parameter), one compile in all
-    designs, f2 = fosm_short
-    d = designs[1:2]
-    np.testing.assert_array_equal(d[0], blend(WALKER, 0.5))
-    f3 = unc.fosm(d, mean=(0.1, 0.1, 1.0), sigma=(0.01, 0.01, 0.05), evaluator=ev3)
-    for k in unc.OUTPUTS:
-        j2, j3 = getattr(f2.jacobian, k)[1:2], getattr(f3.jacobian, k)
-        assert j3.shape == (1, 3)
-        # another XLA program (3 tangent rows, not 2) rounds differently, and 1.2 s of
-        # contact dynamics grows that to ~1e-6 relative (measured 2e-6 on CI); a column
-        # mix-up or a parameter leaking into another would be off by O(1)
-        np.testing.assert_allclose(j3[:, :2], j2, rtol=1e-4, atol=1e-6)
-    assert abs(f3.jacobian.z_h[0, 2]) > 1e-3  # stiffer servos change the stance height
+def test_a_further_parameter_leaves_the_other_sensitivities_unchanged_in_both_layouts():
+    """The Jacobian columns of a 2-parameter evaluator equal the first two of a 3-parameter
+    one whose third parameter moves other outputs, in the joint layout (one row a design)
+    and the split one (one row a (design, parameter)): no column mix-up, no leak.  On an
+    analytic rollout (the layouts are the evaluator's, not the model's); the MJX split
+    layout is ``fosm_short``'s, the MJX joint layout test_jacfwd_equals_central_differences'."""
+    a3 = np.concatenate([A, [[0.0], [7.0], [0.0], [-3.0]]], axis=1)  # p2 moves X_d and z_h
+
+    def rollout3(design, u):
+        v = jnp.asarray(C) + jnp.asarray(a3) @ u + jnp.sum(design) * jnp.array([1.0, 0, 0, 0])
+        return Outcome(v[0], v[1], v[2], v[3], jnp.array(240, jnp.int32))
+
+    p2 = Parameter("p2", "1", 1.0, None)
+    ev2 = mg.Evaluator.from_rollout(toy_rollout, params=TOY_PARAMS, dtype=jnp.float64)
+    ev3 = mg.Evaluator.from_rollout(rollout3, params=TOY_PARAMS + (p2,), dtype=jnp.float64)
+    d = np.stack([STAND_SWAY, blend(WALKER, 0.5), WALKER])
+    f2 = unc.fosm(d, evaluator=ev2, layout="joint")
+    for layout in ("joint", "split"):
+        f3 = unc.fosm(d, evaluator=ev3, layout=layout)
+        for i, k in enumerate(unc.OUTPUTS):
+            j2, j3 = getattr(f2.jacobian, k), getattr(f3.jacobian, k)
+            assert j3.shape == (3, 3)
+            np.testing.assert_allclose(j3[:, :2], j2, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(j3, np.broadcast_to(a3[i], (3, 3)), atol=1e-9)
 
 
 # --------------------------------------------------------------- robust objective

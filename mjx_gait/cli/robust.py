@@ -243,8 +243,8 @@ def main(argv=None) -> int:
     write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG,
                  cfg["engine"])
     if not args.no_figures and robust.error_model(cfg).floor_only:
-        # MJX where it was built: the sweeps then show FOSM's band too
-        report_sweeps(doc, out_dir, mjx[0] if mjx else evaluate, cfg)
+        # the samples on the run's engine; FOSM's band from MJX where it was built
+        report_sweeps(doc, out_dir, evaluate, cfg, jacobians=mjx[0] if mjx else None)
     elif not args.no_figures:
         print(
             "sweep figures are drawn for floor-only error models; for this one, "
@@ -253,15 +253,17 @@ def main(argv=None) -> int:
     return 0
 
 
-def report_sweeps(doc: dict, out_dir: str, evaluate, cfg: dict) -> list:
+def report_sweeps(doc: dict, out_dir: str, evaluate, cfg: dict, jacobians=None) -> list:
     """``study.write_sweep_figures`` of the validated designs (sweep_friction.png,
-    sweep_restitution.png, sweeps.json): one line on success or failure, never raises."""
+    sweep_restitution.png, sweeps.json): the samples on ``evaluate``, FOSM's band on
+    ``jacobians`` (the MJX evaluator of ``--engine c``) if given; one line on success or
+    failure, never raises."""
     from mjx_gait import study
 
     designs = robust.validated_designs(doc)
     try:
         written = study.write_sweep_figures(designs, out_dir, cfg["mean"], cfg["sigma"],
-                                            evaluator=evaluate)  # fmt: skip
+                                            evaluator=evaluate, jacobians=jacobians)  # fmt: skip
     except Exception as exc:  # noqa: BLE001 - a figure never stops a run
         text = " ".join(f"{type(exc).__name__}: {exc}".split())[:300]
         print(f"{PROG}: warning: sweep figures not written: {text}", file=sys.stderr)
