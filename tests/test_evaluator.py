@@ -4,7 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import STAND_SWAY, WALKER, blend
+from conftest import STAND_SWAY, WALKER, blend, outcome_in_batches
 
 import mjx_gait as mg
 
@@ -58,7 +58,9 @@ def test_some_gaits_stay_up_and_paper_designs_fall(mjx_full64):
 
 def test_float32_is_default_and_close_to_float64(ev32, mjx_full64):
     designs = np.stack(list(AGREE.values()))[:3]
-    out = ev32(designs, [0.1, 0.1])
+    # two designs a call: the float32 program a deterministic search compiles (B <= 2;
+    # notebook 02 and the SA command's tests run it too)
+    out = outcome_in_batches(ev32, designs, [0.1, 0.1], batch=2)
     assert out.y_d.dtype == jnp.float32
     np.testing.assert_array_equal(np.asarray(out.n_s), mjx_full64.n_s[:3])
     np.testing.assert_allclose(np.asarray(out.y_d), mjx_full64.y_d[:3], atol=2.0)
@@ -141,9 +143,11 @@ def test_evaluator_composes_under_jit(ev64_short):
 
 
 def test_trajectory_output():
-    ev = mg.make_evaluator(trajectory=True, n_output_steps=30)
+    # the full 4.8 s at B <= 2: the program of Fig. 5's trajectories (study.com_trajectories,
+    # notebook 02), not one of its own
+    ev = mg.make_evaluator(trajectory=True)
     out = ev(STAND_SWAY[None], [0.1, 0.1])
-    assert out.com.shape == (1, 30, 3)
+    assert out.com.shape == (1, 240, 3)
     com = np.asarray(out.com)[0]
     assert np.all(np.isfinite(com))
     assert 150 < com[0, 2] < 260  # centre of mass [mm] above the floor

@@ -11,6 +11,8 @@ solutions differ by that step (up to 6e-8 relative to the largest acceleration) 
 have the same cost.
 """
 
+import copy
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -23,10 +25,36 @@ from mjx_gait._mjx import _solver as mjx_solver_module
 from mjx_gait._mjx import _unrolled_solve, mjx
 
 
+def _c_states(m, floors, designs, ctrl, n_steps, every):
+    """Every ``every``-th state along C MuJoCo rollouts of ``designs`` on each floor:
+    (qpos, qvel, act, ctrl, qacc_warmstart, time), each (floors, designs · states, ...).
+    The floor is set by each parameter's C setter, the one the C engine uses."""
+    keep = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "time")
+    out = {k: [] for k in keep}
+    for floor in floors:
+        mc = copy.copy(m)
+        for par, v in zip(rollout.FLOOR, floor, strict=True):
+            par.set_model(mc, float(v))
+        rows = {k: [] for k in keep}
+        for u in ctrl:
+            d = mujoco.MjData(mc)
+            for i in range(n_steps):
+                d.ctrl[:] = u[i]
+                mujoco.mj_step(mc, d)
+                if (i + 1) % every == 0:
+                    for k in keep:
+                        rows[k].append(np.array(getattr(d, k), dtype=np.float64))
+        for k in keep:
+            out[k].append(np.stack(rows[k]))
+    return {k: np.stack(v) for k, v in out.items()}
+
+
 def _inputs(m, floors, n_steps=300, every=15, seed=0):
-    """Solver inputs (mjx.Data after everything but the solve) along rollouts of the
-    two presets and 4 random designs on each floor (friction, restitution), every
-    ``every`` physics steps: (floors · 6 · n_steps / every) states, one compile."""
+    """Solver inputs (mjx.Data after everything but the solve) at states along rollouts of
+    the two presets and 4 random designs on each floor (friction, restitution), every
+    ``every`` physics steps: (floors · 6 · n_steps / every) states, one compile.  The
+    states come from C MuJoCo (the same model and floor; a rollout in MJX would add a
+    float64 step to the compiled program and meet the same kind of states)."""
     info = model.robot_info(m)
     mx0, info = rollout.mjx_model(m, info, jnp.float64)
     rng = np.random.default_rng(seed)
@@ -36,7 +64,8 @@ def _inputs(m, floors, n_steps=300, every=15, seed=0):
             mg.LOWER + rng.random((4, 4, 5)) * (mg.UPPER - mg.LOWER),
         ]
     )
-    ctrl = jnp.asarray(gait.joint_targets(designs, m.opt.timestep, n_steps * m.opt.timestep))
+    ctrl = np.asarray(gait.joint_targets(designs, m.opt.timestep, n_steps * m.opt.timestep))
+    states = _c_states(m, floors, designs, ctrl, n_steps, every)
     d0 = rollout.cast_floats(mjx.make_data(mx0, impl="jax"), jnp.float64)
 
     def model_on(floor):
@@ -45,16 +74,11 @@ def _inputs(m, floors, n_steps=300, every=15, seed=0):
             mx = par.apply(mx, info, v)
         return mx
 
-    def run(floor, u):
+    def run(floor, st):
         mx = model_on(floor)
 
-        def body(d, ui):
-            d = mjx.step(mx, d.replace(ctrl=ui))
-            return d, d
-
-        states = jax.lax.scan(body, d0, u[:n_steps])[1][every - 1 :: every]
-
-        def before_solve(d):
+        def before_solve(s):
+            d = d0.replace(**s)
             saved = mjx_solver_module.solve
             mjx_solver_module.solve = lambda m_, d_: d_
             try:
@@ -62,7 +86,7 @@ def _inputs(m, floors, n_steps=300, every=15, seed=0):
             finally:
                 mjx_solver_module.solve = saved
 
-        pre = jax.vmap(before_solve)(states)
+        pre = jax.vmap(before_solve)(st)
         ours = jax.vmap(lambda x: _solver.solve(mx, x))(pre)
         theirs = jax.vmap(lambda x: _unrolled_solve(mx, x))(pre)
         cost = jax.vmap(
@@ -70,11 +94,11 @@ def _inputs(m, floors, n_steps=300, every=15, seed=0):
         )
         return pre, ours, theirs, cost(pre, ours.qacc), cost(pre, theirs.qacc)
 
-    f = jax.vmap(jax.vmap(run, (None, 0)), (0, None))
-    out = jax.jit(f)(jnp.asarray(floors, jnp.float64), ctrl)
+    st = {k: jnp.asarray(v, jnp.float64) for k, v in states.items()}
+    out = jax.jit(jax.vmap(run))(jnp.asarray(floors, jnp.float64), st)
 
-    def flat(x):  # (floors, designs, states, ...) -> (floors · designs · states, ...)
-        return x.reshape((x.shape[0] * x.shape[1] * x.shape[2],) + x.shape[3:])
+    def flat(x):  # (floors, states, ...) -> (floors · states, ...)
+        return x.reshape((x.shape[0] * x.shape[1],) + x.shape[2:])
 
     pre, ours, theirs = (jax.tree_util.tree_map(flat, t) for t in out[:3])
     return mx0, pre, ours, theirs, np.asarray(out[3]).ravel(), np.asarray(out[4]).ravel()
@@ -147,7 +171,9 @@ def test_round_off_stop_saves_iterations_not_accuracy_in_float32(three_floors):
       measured).
     A stop that fires before the solve has converged fails these checks: with a factor
     of 1e5 ulps instead of 8 it ran 0.18 iterations on average and moved ``qacc`` by
-    1.3 (max) and 0.79 (mean).  All figures measured at c1cab10 on the 2-core CPU.  (No x64
+    1.3 (max) and 0.79 (mean).  All figures measured at c1cab10 on the 2-core CPU, on
+    states from MJX rollouts (the fixture's states now come from C MuJoCo rollouts of the same
+    designs and floors; every check here is relative, and they hold there too).  (No x64
     mark: the solves are float32; the float64 reference is built under x64 here, as
     the fixture builds its own.)"""
     mx, pre, *_ = three_floors
