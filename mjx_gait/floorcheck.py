@@ -204,9 +204,13 @@ def measure_restitution_mjx(
         return jax.lax.scan(step, d, None, length=n)[1]
 
     e = jnp.asarray(np.asarray(restitutions, float), dtype)
-    rest = jax.jit(jax.vmap(lambda e: trace(e, jnp.asarray(hz, dtype), n_settle)[-1]))(e)
-    z = jax.jit(jax.vmap(lambda e: trace(e, jnp.asarray(height_m + hz, dtype), n_drop)))(e)
-    z, rest = np.asarray(z, float), np.asarray(rest, float)
+    k = len(e)
+    # the settling runs (from resting height) and the drops in one program: one scan
+    # length for both, each read at its own
+    z0 = jnp.concatenate([jnp.full(k, hz, dtype), jnp.full(k, height_m + hz, dtype)])
+    both = jax.jit(jax.vmap(lambda e, z0: trace(e, z0, max(n_settle, n_drop))))
+    traces = np.asarray(both(jnp.concatenate([e, e]), z0), float)
+    rest, z = traces[:k, n_settle - 1], traces[k:, :n_drop]
     return np.array(
         [floor_lib.restitution_from_trace(z[i], rest[i], height_m) for i in range(len(e))]
     )
