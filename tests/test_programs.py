@@ -19,20 +19,23 @@ def store(tmp_path, monkeypatch):
 
 
 def test_a_second_evaluator_loads_the_stored_program_and_gives_the_same_numbers(store):
+    """The default evaluator at B = 2: the program a deterministic search compiles, so the
+    compile is found in the session's compilation cache (the store under test is this
+    test's own folder: tracing, storing and loading are all done here)."""
     designs, env = np.stack([STAND_SWAY, WALKER]), [0.1, 0.1]
-    ev1 = mg.make_evaluator(n_output_steps=3, chunk=None)
+    ev1 = mg.make_evaluator()
     out1 = ev1(designs, env)
     assert ev1.map.traced == 1
     (stored,) = store.glob("*.jaxexport")
 
-    ev2 = mg.make_evaluator(n_output_steps=3, chunk=None)  # as in a new process
+    ev2 = mg.make_evaluator()  # as in a new process
     out2 = ev2(designs, env)
     assert ev2.map.traced == 0  # loaded, not traced
     for k in ("y_d", "x_d", "r_d", "z_h", "n_s"):
         np.testing.assert_array_equal(np.asarray(getattr(out2, k)), np.asarray(getattr(out1, k)))
 
     stored.write_bytes(stored.read_bytes()[:100])  # torn (a crash while writing elsewhere)
-    ev3 = mg.make_evaluator(n_output_steps=3, chunk=None)
+    ev3 = mg.make_evaluator()
     out3 = ev3(designs, env)
     assert ev3.map.traced == 1  # traced again ...
     np.testing.assert_array_equal(np.asarray(out3.y_d), np.asarray(out1.y_d))

@@ -7,7 +7,7 @@ import subprocess
 import sys
 import time
 
-import jax
+import mujoco
 import numpy as np
 import pytest
 from conftest import ROBUST_TINY, run_module
@@ -16,9 +16,8 @@ import mjx_gait as mg
 from mjx_gait import checkpoint as ckpt
 from mjx_gait import objective, search
 from mjx_gait import results as res
-from mjx_gait._mjx import mjx
 from mjx_gait.evaluator import CPU_CHUNK
-from mjx_gait.rollout import FLOOR, Parameter, put_model
+from mjx_gait.rollout import FLOOR, Parameter
 
 # the paper's start finds no walker in 12 iterations: no extension rounds here (a resume
 # inside one is tests/test_search_methods.py's)
@@ -227,14 +226,16 @@ def test_a_diverging_rollout_ends_where_the_state_turns_nonfinite():
     ev = mg.make_evaluator(n_output_steps=10, params=FLOOR + (DAMPING,))
     designs = np.stack([mg.PRESETS["mjx-sa0"]] * 2)
     env = np.array([[0.1, 0.1, 1.0], [0.1, 0.1, -1e8]])
-    # the raw MJX state (no fall rules) does blow up within the first 0.02 s step
-    mx = put_model(mg.load_model())
-    mx = mx.replace(dof_damping=mx.dof_damping * -1e8)
-    step = jax.jit(lambda dd: mjx.step(mx, dd))
-    d = mjx.make_data(mx, impl="jax")
-    for _ in range(20):
-        d = step(d)
-    assert not np.all(np.isfinite(np.asarray(d.qvel)))
+    # the raw physics (no fall rules) blows up within the first 0.02 s step: C MuJoCo flags a
+    # non-finite or huge qacc there (and resets its state, which MJX does not: a plain
+    # MJX rollout carries the non-finite state on; checked in C, so no MJX step program
+    # is compiled for this alone)
+    m = mg.load_model()
+    m.dof_damping[:] *= -1e8
+    d = mujoco.MjData(m)
+    for _ in range(int(round(0.02 / m.opt.timestep))):
+        mujoco.mj_step(m, d)
+    assert d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
     out = ev(designs, env)
     n_s = np.asarray(out.n_s)
     assert n_s[0] == 10 and n_s[1] < 10

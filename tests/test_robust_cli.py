@@ -103,8 +103,8 @@ def test_robust_results_design_reads_back(tiny_run):
 def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
     proc = run_cli(
         "--start", "paper-initial", "--method", "sa", "--iterations", "1", "--extra-rounds",
-        "1", "--robust-iterations", "2", "--mc-samples", "4", "--out", str(tmp_path),
-    )  # fmt: skip
+        "1", "--robust-iterations", "2", "--mc-samples", "2", "--out", str(tmp_path),
+    )  # fmt: skip  (1 design x 2 samples: the MJX program of a deterministic search's B <= 2)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "results.json").read_text())
     assert doc["deterministic"]["best"]["feasible"] is False  # the paper's start falls
