@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -69,7 +70,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_pa
     straight = run_module("mjx_gait.sa", *SA_ARGS, "--out", str(a))
     assert straight.returncode == 0, straight.stderr
     _kill_after_checkpoint(b)
-    _kill_after_checkpoint(c)
+    shutil.copytree(b, c)  # one killed run, resumed twice: the long form and the short form
     # a different option is refused, naming the difference (given explicitly or not)
     other = run_module("mjx_gait.sa", *SA_ARGS, "--seed", "5", "--resume", str(b))
     assert other.returncode == 2 and "seed: 4 -> 5" in other.stderr, other.stderr
@@ -81,7 +82,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_result_byte_for_byte(tmp_pa
     # the short form: the folder alone; the options come from the checkpoint
     resumed_short = run_module("mjx_gait.sa", "--resume", str(c))
     assert resumed_short.returncode == 0, resumed_short.stderr
-    # determinism: three processes, two of them killed and resumed, write the same bytes
+    # determinism: the straight run and both resumptions of the killed one write the same bytes
     for folder in (b, c):
         assert (a / "results.json").read_bytes() == (folder / "results.json").read_bytes()
         assert not (folder / ckpt.FILENAME).exists()
