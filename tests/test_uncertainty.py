@@ -23,9 +23,17 @@ TOY_PARAMS = (
 )
 
 
-def toy_rollout(design, u):
-    v = jnp.asarray(C) + jnp.asarray(A) @ u + jnp.sum(design) * jnp.array([1.0, 0, 0, 0])
-    return Outcome(v[0], v[1], v[2], v[3], jnp.array(240, jnp.int32))
+def linear_rollout(a):
+    """The rollout c + a · u (+ a design term on Y_d), for a (4 outputs, n params)."""
+
+    def rollout(design, u):
+        v = jnp.asarray(C) + jnp.asarray(a) @ u + jnp.sum(design) * jnp.array([1.0, 0, 0, 0])
+        return Outcome(v[0], v[1], v[2], v[3], jnp.array(240, jnp.int32))
+
+    return rollout
+
+
+toy_rollout = linear_rollout(A)
 
 
 @pytest.fixture(scope="module")
@@ -152,10 +160,9 @@ def fosm_short(ev64_short):
     at B = 1, the program test_sweeps' tangents use too (one compile for both files)."""
     designs = np.stack([STAND_SWAY, blend(WALKER, 0.5), mg.PRESETS["paper-sa483"]])
     with jax.enable_x64(True):
-        out, jac = unc.values_and_jacobians_each(designs, ev64_short.nominal,
-                                                 evaluator=ev64_short)  # fmt: skip
-        return designs, unc.fosm_from(out, jac, ev64_short.nominal, 0.1 * ev64_short.nominal,
-                                      ev64_short.n_output_steps)  # fmt: skip
+        u, s = unc.mean_and_sigma(ev64_short, None, None)  # fosm's defaults
+        out, jac = unc.values_and_jacobians_each(designs, u, evaluator=ev64_short)
+        return designs, unc.fosm_from(out, jac, u, s, ev64_short.n_output_steps)
 
 
 @pytest.mark.x64
@@ -185,11 +192,7 @@ def test_a_further_parameter_leaves_the_other_sensitivities_unchanged_in_both_la
     analytic rollout (the layouts are the evaluator's, not the model's); the MJX split
     layout is ``fosm_short``'s, the MJX joint layout test_jacfwd_equals_central_differences'."""
     a3 = np.concatenate([A, [[0.0], [7.0], [0.0], [-3.0]]], axis=1)  # p2 moves X_d and z_h
-
-    def rollout3(design, u):
-        v = jnp.asarray(C) + jnp.asarray(a3) @ u + jnp.sum(design) * jnp.array([1.0, 0, 0, 0])
-        return Outcome(v[0], v[1], v[2], v[3], jnp.array(240, jnp.int32))
-
+    rollout3 = linear_rollout(a3)
     p2 = Parameter("p2", "1", 1.0, None)
     ev2 = mg.Evaluator.from_rollout(toy_rollout, params=TOY_PARAMS, dtype=jnp.float64)
     ev3 = mg.Evaluator.from_rollout(rollout3, params=TOY_PARAMS + (p2,), dtype=jnp.float64)
