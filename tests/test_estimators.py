@@ -12,6 +12,7 @@ from scipy.stats import binomtest, norm
 
 from mjx_gait import robust, search
 from mjx_gait import uncertainty as unc
+from mjx_gait.robust.stages import describe_start
 from mjx_gait.rollout import FLOOR
 
 N = 240
@@ -445,3 +446,81 @@ def test_bands_none_leaves_the_chance_constraint_alone():
     assert ev2.value[0] < ev.value[0]
     with pytest.raises(ValueError, match="bands 'none' leaves FOSM no constraint"):
         cfg(estimator="fosm", bands="none")
+
+
+def test_band_sigmas_sets_the_bands_k():
+    """The same design as above: its R_d band fails at the paper's k = 3 and holds at
+    ``band_sigmas=2`` (|μ| + 2σ ≤ 5°, measured on the same floors), and the record says
+    which k the stage used.  k ≤ 0 is refused in one line."""
+    d = np.zeros((1, 4, 5))
+    d[0, 2, 0] = 30.0
+    d[0, 1, 0] = 6.9 * (1 - 0.22) / 0.95
+    out = {}
+    for k in (3.0, 2.0):
+        f = robust.SampledObjective(FakeEvaluator(), cfg(floors=16, screen=16, band_sigmas=k))
+        f.renew(0)
+        out[k] = f(d)
+    r, s = out[2.0].outcome["r_d"][0], out[2.0].outcome["sigma_r_d"][0]
+    assert abs(r) + 2 * s <= 5.0 < abs(r) + 3 * s
+    assert out[2.0].feasible[0] and not out[3.0].feasible[0]
+    assert out[2.0].value[0] == pytest.approx(-out[2.0].outcome["y_d"][0])
+    assert robust.estimator_record(cfg(band_sigmas=2.0))["band_sigmas"] == 2.0
+    assert robust.estimator_record(cfg())["band_sigmas"] == 3.0
+    with pytest.raises(ValueError, match="band_sigmas must be > 0, got 0"):
+        cfg(band_sigmas=0)
+
+
+def _det_doc(*designs):
+    """A deterministic stage's record whose incumbents are ``designs`` in order (the last is
+    the best), as ``search.run`` writes it."""
+    hist = [{"iteration": 10 * (i + 1), "design": np.asarray(d).tolist(), "y_d": 0.0}
+            for i, d in enumerate(designs)]  # fmt: skip
+    return {"history": hist, "best": {"design": hist[-1]["design"], "iteration": hist[-1][
+        "iteration"], "feasible": True}}  # fmt: skip
+
+
+def test_the_robust_start_is_the_incumbent_of_least_robust_f_on_the_first_floors():
+    """The fastest incumbent (the deterministic best: a V of 1000 deg per unit friction, falls
+    above friction 0.1) is fragile; an earlier, slower one (flat V, stands to 0.136) meets the
+    chance constraint: "incumbents" starts from it, "best" from the best.  Each candidate is
+    scored alone, on the first floor set."""
+    robust_one = np.zeros((4, 5))
+    robust_one[1, 0], robust_one[2, 0] = 6.9, 36.0
+    fragile = np.zeros((4, 5))
+    slow = np.zeros((4, 5))
+    slow[1, 0] = 6.9  # flat but falls above friction 0.1: fails half the floors
+    det = _det_doc(slow, robust_one, fragile)
+    ev = FakeEvaluator()
+    f = robust.SampledObjective(ev, cfg())
+    start, rec = robust.robust_start(f, det, "incumbents")
+    np.testing.assert_array_equal(start, robust_one)
+    assert rec["iteration"] == 20 and rec["proposals"] == 3
+    assert [c["iteration"] for c in rec["candidates"]] == [30, 20, 10]  # the best first
+    assert f.stage == 0 and all(n == 1 for n, _ in ev.calls)  # one design a call
+    assert "incumbent of it. 20" in describe_start(rec) and "of 3 incumbents" in describe_start(rec)
+    values = [c["objective"] for c in rec["candidates"]]
+    assert rec["objective"] == min(values) == pytest.approx(-(200 - 6.9**2))
+    start, rec = robust.robust_start(f, det, "best")
+    np.testing.assert_array_equal(start, fragile)
+    assert rec == {"how": "best", "iteration": 30}
+    assert describe_start(rec) == "robust stage: starts from the deterministic best (it. 30)"
+    # only the last N_INCUMBENTS are scored: with the robust one further back, the best stays
+    many = _det_doc(robust_one, *[slow + 0.01 * i for i in range(robust.N_INCUMBENTS)], fragile)
+    start, rec = robust.robust_start(f, many, "incumbents")
+    assert rec["proposals"] == robust.N_INCUMBENTS and rec["iteration"] != 10
+    with pytest.raises(ValueError, match="robust_start must be one of best, incumbents"):
+        robust.robust_start(f, det, "fastest")
+    with pytest.raises(ValueError, match="robust_start must be one of"):
+        robust.config(robust_start="fastest")
+
+
+def test_a_robust_start_whose_candidates_all_score_inf_is_the_deterministic_best():
+    class Inf:
+        def __call__(self, designs):
+            n = len(designs)
+            return search.Evaluation(np.full(n, np.inf), np.zeros(n, bool), {})
+
+    a, b = np.zeros((4, 5)), np.ones((4, 5))
+    start, rec = robust.robust_start(Inf(), _det_doc(a, b), "incumbents")
+    np.testing.assert_array_equal(start, b)
+    assert rec["iteration"] == 20 and rec["objective"] is None

@@ -68,6 +68,7 @@ KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
+    "robust_start",
 )  # fmt: skip
 
 
@@ -141,6 +142,12 @@ def parse_args(argv):
         help="the robust stage's search: sa (the paper's one-proposal SA; default) or one of "
         "--method's batch methods, with --replicas proposals an iteration (each on --floors "
         "samples)",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust-start", choices=robust.ROBUST_STARTS, default=None,
+        help="where the robust stage starts: best (the deterministic best, the paper's Fig. "
+        f"1; default) or incumbents (of the deterministic stage's last {robust.N_INCUMBENTS} "
+        "incumbents, the one of least robust F on the first floor set)",
     )  # fmt: skip
     p.add_argument(
         "--bands", choices=robust.BANDS, default=None,

@@ -37,6 +37,7 @@ from mjx_gait.robust.defaults import (
     OPTIMIZER_STREAM,
     QUICK,
     ROBUST_ITERATIONS,
+    ROBUST_STARTS,
     ROBUST_STEPS,
     TUNING_STREAM,
     VALIDATION_STREAM,
@@ -64,7 +65,7 @@ from mjx_gait.robust.report import (
     summary,
     tables,
 )
-from mjx_gait.robust.stages import pipeline, validated_designs
+from mjx_gait.robust.stages import N_INCUMBENTS, pipeline, robust_start, validated_designs
 from mjx_gait.robust.validation import validate
 
 __all__ = [
@@ -73,7 +74,9 @@ __all__ = [
     "ESTIMATORS",
     "OPTIMIZER_STREAM",
     "QUICK",
+    "N_INCUMBENTS",
     "ROBUST_ITERATIONS",
+    "ROBUST_STARTS",
     "ROBUST_STEPS",
     "TUNING_STREAM",
     "VALIDATION_STREAM",
@@ -92,6 +95,7 @@ __all__ = [
     "pipeline",
     "robust_config",
     "robust_objective",
+    "robust_start",
     "screen_rejects",
     "stage_engines",
     "stage_objective",

@@ -12,12 +12,19 @@ from mjx_gait.settings import RUN_DEFAULTS
 
 ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators (docs/robust.md)
 BANDS = ("3sigma", "none")  #: the robust stage's 3σ bands: the paper's, or none
+#: where the robust stage starts (``robust.robust_start``): the deterministic best (the
+#: paper's Fig. 1), or the deterministic incumbent of least robust F
+ROBUST_STARTS = ("best", "incumbents")
 
 DEFAULTS = {
     # deterministic stage: search.DEFAULTS' method (restarts, K = 16) for
     # search.default_iterations(method) iterations (103; 500 for --method sa, the paper's)
     "iterations": None,
     "robust_method": "sa",  # the robust stage: the paper's one-proposal SA (docs/robust.md)
+    # its start: "best" (the deterministic best, the paper's Fig. 1) or "incumbents" (of the
+    # deterministic stage's last 8 incumbents, the one of least robust F on the first floor
+    # set; measured in docs/robust.md "Where the robust stage starts": not the default)
+    "robust_start": "best",
     # the robust stage's estimator (docs/robust.md "Estimators"): "sample" (P floors per
     # proposal, chance constraint), "sigma" (sigma points) or "fosm" (the paper's Eq. 36)
     "estimator": "sample",
@@ -34,6 +41,7 @@ DEFAULTS = {
     # beside the chance constraint ("3sigma"), or the chance constraint alone ("none"; the
     # sampled estimators only: FOSM's constraints are the bands)
     "bands": "3sigma",
+    "band_sigmas": 3.0,  # k of the sampled estimators' bands (|μ| + kσ): the paper's 3
     "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
     "mc_samples": 1024,  # validation floors, from a stream no choice ever saw
     "mc_seed": 2024,  # seed of the validation floors (common to both designs)
@@ -154,7 +162,8 @@ def error_model(cfg: dict):
 
 def complete_config(cfg: dict) -> dict:
     """``cfg`` with the iteration counts that are None filled in (the deterministic stage's
-    by its method, the robust stage's by ``ROBUST_ITERATIONS[estimator]``), checked
+    by its method, the robust stage's by ``ROBUST_ITERATIONS[estimator]``), and the move
+    sizes that are None by estimator (``ROBUST_STEPS``), checked
     (``ValueError`` with a one-line message)."""
     cfg = search.resolve_iterations(cfg)
     if cfg.get("robust_iterations") is None:
@@ -182,11 +191,16 @@ def check_estimator(cfg: dict) -> None:
         raise ValueError(f"held_out_scale must be >= 0, got {cfg['held_out_scale']}")
     if not 0.5 <= float(cfg["confidence"]) < 1:
         raise ValueError(f"confidence must be in [0.5, 1), got {cfg['confidence']}")
+    if cfg.get("robust_start", "best") not in ROBUST_STARTS:
+        raise ValueError(f"robust_start must be one of {', '.join(ROBUST_STARTS)}, got "
+                         f"{cfg['robust_start']!r}")  # fmt: skip
     if cfg.get("bands", "3sigma") not in BANDS:
         raise ValueError(f"bands must be one of {', '.join(BANDS)}, got {cfg['bands']!r}")
     if cfg.get("bands", "3sigma") == "none" and cfg["estimator"] == "fosm":
         raise ValueError("bands 'none' leaves FOSM no constraint (its constraints are the 3σ "
                          "bands): use --estimator sample or sigma")  # fmt: skip
+    if not float(cfg.get("band_sigmas", 3.0)) > 0:
+        raise ValueError(f"band_sigmas must be > 0, got {cfg['band_sigmas']}")
     if not float(cfg["chance_weight"]) >= 0:
         raise ValueError(f"chance_weight must be >= 0, got {cfg['chance_weight']}")
     if cfg["sigma_rule"] not in ("ut", "gh"):

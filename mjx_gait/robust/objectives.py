@@ -90,7 +90,8 @@ class SampledObjective:
         self.model = error_model(cfg)  # the samples' distribution (docs/real-robot.md)
         self.model.check_evaluator(evaluate)
         self.mean, self.sigma = self.model.mean, self.model.std
-        self.gamma, self.k = float(cfg["gamma"]), float(obj.K_SIGMA)
+        # the bands' margin k [standard deviations]: the paper's 3 unless the config says
+        self.gamma, self.k = float(cfg["gamma"]), float(cfg.get("band_sigmas", obj.K_SIGMA))
         self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
         self.confidence = float(cfg["confidence"])
         self.bands = cfg.get("bands", "3sigma") == "3sigma"
@@ -210,8 +211,9 @@ def stage_objective(evaluate, cfg: dict):
 
 
 def estimator_record(cfg: dict) -> dict:
-    """What results.json records of the robust stage's estimator: its name, P, and the
-    seed of every floor set it used (one per ``renew_every`` iterations)."""
+    """What results.json records of the robust stage's estimator: its name, P, the seed of
+    every floor set it used (one per ``renew_every`` iterations), and its constraints (the
+    bands and their k [standard deviations])."""
     est = cfg["estimator"]
     rec = {"estimator": est}
     if est == "sample":
@@ -222,12 +224,15 @@ def estimator_record(cfg: dict) -> dict:
                                 for i in range(stages)],
                    target=cfg["target"], confidence=cfg["confidence"], bound="exact",
                    chance_weight=cfg["chance_weight"],
-                   bands=cfg.get("bands", "3sigma"))  # fmt: skip
+                   bands=cfg.get("bands", "3sigma"),
+                   band_sigmas=float(cfg.get("band_sigmas", 3.0)))  # fmt: skip
     elif est == "sigma":
         d = error_model(cfg).D
         rec.update(floors=2 * d + 1 if cfg["sigma_rule"] == "ut" else 3**d,
                    sigma_rule=cfg["sigma_rule"],
-                   target=cfg["target"], chance_weight=cfg["chance_weight"])  # fmt: skip
+                   target=cfg["target"], chance_weight=cfg["chance_weight"],
+                   bands=cfg.get("bands", "3sigma"),
+                   band_sigmas=float(cfg.get("band_sigmas", 3.0)))  # fmt: skip
     else:
         rec["weights"] = cfg["weights"]
     return rec

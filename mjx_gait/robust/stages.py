@@ -16,7 +16,7 @@ import numpy as np
 from mjx_gait import results as res
 from mjx_gait import search
 from mjx_gait.engine import Evaluator
-from mjx_gait.robust.defaults import error_model, robust_config
+from mjx_gait.robust.defaults import ROBUST_STARTS, error_model, robust_config
 from mjx_gait.robust.objectives import estimator_record, stage_objective
 from mjx_gait.robust.report import format_robust_history
 from mjx_gait.robust.validation import validate
@@ -95,14 +95,18 @@ def pipeline(
     if det["best"]["feasible"]:
         t1 = time.perf_counter()
         rob_ev = jacobian_evaluator() if cfg["estimator"] == "fosm" else evaluate
+        objective = stage_objective(rob_ev, cfg)
+        # a run from before robust_start existed started from the deterministic best
+        rob_start, start_record = robust_start(objective, det, cfg.get("robust_start", "best"))
+        echo(describe_start(start_record))
         rob = search.run(
-            stage_objective(rob_ev, cfg), np.asarray(det["best"]["design"]),
+            objective, rob_start,
             iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
             config=robust_config(cfg), label="robust " + cfg["robust_method"].upper(),
             checkpoint=checkpoint("robust", det), resume=snap0,
             **dict(common, method=cfg["robust_method"]),
         )  # fmt: skip
-        rob.update(estimator_record(cfg), engine=rob_ev.engine)
+        rob.update(estimator_record(cfg), engine=rob_ev.engine, start=start_record)
         walls["robust_s"] = round(time.perf_counter() - t1, 2)
         echo(format_robust_history(rob["history"]))
     else:
@@ -123,6 +127,57 @@ def pipeline(
     walls["validation_s"] = round(time.perf_counter() - t2, 2)
     walls["wall_s"] = round(time.perf_counter() - t0, 2)
     return doc, walls
+
+
+N_INCUMBENTS = 8  #: the deterministic incumbents that ``robust_start`` scores
+
+
+def robust_start(objective, det: dict, how: str = "best", last: int = N_INCUMBENTS):
+    """The robust stage's start (docs/robust.md "Where the robust stage starts") → (design
+    (4, 5) [deg], the record results.json keeps as ``robust.start``).
+
+    ``how="best"``: the deterministic best (the paper's Fig. 1).  ``how="incumbents"``:
+    of the deterministic stage's ``last`` most recent incumbents (its history's designs,
+    each the best feasible design at the nominal floor when it was found, the best
+    among them), the one of least robust F (``objective``, the robust stage's own, on
+    its first floor set: the floors its iteration 0 sees).  The fastest walker at the
+    nominal floor is often among the most fragile: scoring the trail that led to it
+    costs ``last`` proposals (measured: it helps only beside ``bands="none"``, and not at
+    every seed, so it is not the default).  Each candidate is scored alone (one design a
+    call: the shapes the robust stage compiles anyway); the deterministic best wins ties
+    and is kept when no candidate's F is finite.
+    """
+    if how not in ROBUST_STARTS:
+        raise ValueError(f"robust_start must be one of {', '.join(ROBUST_STARTS)}, got {how!r}")
+    best = np.asarray(det["best"]["design"], float)
+    record = {"how": how, "iteration": int(det["best"]["iteration"])}
+    if how == "best":
+        return best, record
+    rows = [r for r in det["history"] if "design" in r and not r.get("event")][-int(last):]
+    rows = [r for r in rows if not np.array_equal(np.asarray(r["design"], float), best)]
+    cands = [(int(det["best"]["iteration"]), best)]
+    cands += [(int(r["iteration"]), np.asarray(r["design"], float)) for r in reversed(rows)]
+    if getattr(objective, "renew", None) is not None:
+        objective.renew(objective.stage_of(0))  # the first floor set (search.run's own)
+    scores = [float(objective(d[None]).value[0]) for _, d in cands]
+    pick = int(np.argmin(np.where(np.isfinite(scores), scores, np.inf)))
+    if not np.isfinite(scores[pick]):
+        pick = 0
+    finite = [f if np.isfinite(f) else None for f in scores]  # JSON has no inf
+    record.update(iteration=cands[pick][0], objective=finite[pick], proposals=len(cands),
+                  candidates=[{"iteration": it, "objective": f}
+                              for (it, _), f in zip(cands, finite, strict=True)])  # fmt: skip
+    return cands[pick][1], record
+
+
+def describe_start(record: dict) -> str:
+    """One line on where the robust stage started (``robust_start``'s record)."""
+    if record["how"] == "best":
+        return f"robust stage: starts from the deterministic best (it. {record['iteration']})"
+    f = record.get("objective")
+    score = "no finite F" if f is None else f"robust F {f:.1f}"
+    return (f"robust stage: starts from the deterministic incumbent of it. {record['iteration']} "
+            f"({score}, the least of {record['proposals']} incumbents on the first floor set)")
 
 
 def validated_designs(doc: dict) -> dict:
