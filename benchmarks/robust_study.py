@@ -3,16 +3,19 @@ proposal-samples, with each run's wall time beside it (issue 25, item 3): the se
 and its width K, and the number of samples P per proposal.
 
     python benchmarks/robust_study.py --start RUN_DIR [--start RUN_DIR ...]
-        [--config NAME=METHOD:K:P ...] [--proposals 100] [--uncertainty hobby]
-        [--target 0.9] [--bands none] [--chance-weight 1000] [--samples 256]
-        [--out runs/robust-study] [--json]
+        [--config NAME=METHOD:K:P[:KEY=VALUE,...] ...] [--proposals 100]
+        [--uncertainty hobby] [--target 0.9] [--bands none] [--chance-weight 1000]
+        [--start-pick best|incumbents] [--samples 256] [--out runs/robust-study] [--json]
 
 Every run starts from the deterministic optimum of a robust run folder (``deterministic.best``
 of its ``results.json``, so the study needs no deterministic stage) and runs only the robust
 stage (``search.run`` on ``robust.stage_objective``, the sample estimator) in C MuJoCo, with
-the robust seed of that folder's run.  A config ``NAME=METHOD:K:P`` is a search method
+the robust seed of that folder's run (``--start-pick incumbents``: from the deterministic
+incumbent that ``robust.robust_start`` picks, at the cost of up to 8 further proposals).  A
+config ``NAME=METHOD:K:P`` is a search method
 (``sa``: one proposal an iteration; a batch method: K proposals an iteration) on P samples
-per proposal; its iterations are ``--proposals`` × 32 / (K × P), so every config is handed
+per proposal, with optional robust-config entries (``move_prob=0.25``, ``chance_weight=1000``,
+...); its iterations are ``--proposals`` × 32 / (K × P), so every config is handed
 the same number of proposal-samples, and its wall time is measured and printed beside the
 result (a screened proposal costs fewer rollouts, so walls differ somewhat; compare
 them).  The best design of each run (``best``, robust-feasible or not, and the last
@@ -39,18 +42,26 @@ MC_SEED = 2026  #: mc seed of the study's samples, in the tuning stream
 
 
 def _parse_config(spec: str):
+    """NAME=METHOD:K:P[:KEY=VALUE,...]: the further entries override the robust config
+    (e.g. ``move_prob=0.25``, ``chance_weight=1000``, ``robust_step_end=0.01``)."""
     name, _, rest = spec.partition("=")
     parts = rest.split(":")
-    if not name or len(parts) != 3:
-        raise SystemExit(f"robust_study: --config must be NAME=METHOD:K:P, got {spec!r}")
-    return name, parts[0], int(parts[1]), int(parts[2])
+    if not name or len(parts) not in (3, 4):
+        raise SystemExit(f"robust_study: --config must be NAME=METHOD:K:P[:KEY=VALUE,...], "
+                         f"got {spec!r}")  # fmt: skip
+    extra = {}
+    for item in filter(None, (parts[3] if len(parts) == 4 else "").split(",")):
+        key, _, value = item.partition("=")
+        extra[key] = float(value)
+    return name, parts[0], int(parts[1]), int(parts[2]), extra
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--start", action="append", required=True,
                    help="a robust run folder whose deterministic best is the start")
-    p.add_argument("--config", action="append", default=None, help="NAME=METHOD:K:P")
+    p.add_argument("--config", action="append", default=None,
+                   help="NAME=METHOD:K:P[:KEY=VALUE,...]")
     p.add_argument("--proposals", type=int, default=100,
                    help="budget: proposals of 32 samples each (equal for every config)")
     p.add_argument("--uncertainty", default="hobby")
@@ -59,6 +70,9 @@ def main(argv=None) -> int:
     p.add_argument("--bands", default="none")
     p.add_argument("--chance-weight", type=float, default=1000.0)
     p.add_argument("--samples", type=int, default=256)
+    p.add_argument("--start-pick", choices=("best", "incumbents"), default="best",
+                   help="the robust stage's start: best (the deterministic best) or incumbents "
+                   "(robust.robust_start: the deterministic incumbent of least robust F)")
     p.add_argument("--out", default="runs/robust-study")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
@@ -72,6 +86,7 @@ def main(argv=None) -> int:
     from mjx_gait import uncertainty as unc
     from mjx_gait.evaluator import make_evaluator
     from mjx_gait.robust.objectives import stage_objective
+    from mjx_gait.robust.stages import robust_start
 
     model = em.load(args.uncertainty)
     ev = make_evaluator(engine="c", params=model.parameters())
@@ -79,19 +94,20 @@ def main(argv=None) -> int:
     rows = []
     for run in args.start:
         doc = res.load_results(os.path.join(run, "results.json"))
-        start = np.asarray(doc["deterministic"]["best"]["design"], float)
         seed = int(doc["config"]["seed"])
-        for name, method, k, n_floors in configs:
+        for name, method, k, n_floors, extra in configs:
             iterations = max(1, round(args.proposals * 32 / (k * n_floors)))
             cfg = robust.config(
                 seed=seed, uncertainty=args.uncertainty, robust_method=method, replicas=k,
                 floors=n_floors, screen=min(8, n_floors), robust_iterations=iterations,
                 target=args.target, confidence=args.confidence, bands=args.bands,
-                chance_weight=args.chance_weight, engine="c",
+                chance_weight=args.chance_weight, engine="c", **extra,
             )  # fmt: skip
             t0 = time.perf_counter()
+            objective = stage_objective(ev, cfg)
+            first, picked = robust_start(objective, doc["deterministic"], args.start_pick)
             rob = search.run(
-                stage_objective(ev, cfg), start, method=method, iterations=iterations,
+                objective, first, method=method, iterations=iterations,
                 seed=seed + 1, config=robust.robust_config(cfg), progress=False,
             )  # fmt: skip
             wall = time.perf_counter() - t0
@@ -107,6 +123,8 @@ def main(argv=None) -> int:
                 rows.append({
                     "start": run, "seed": seed, "config": name, "method": method, "K": k,
                     "P": n_floors, "iterations": iterations, "wall_s": round(wall, 1),
+                    "overrides": extra,
+                    "start_pick": args.start_pick, "start_iteration": picked["iteration"],
                     "pick": pick, "robust_feasible_own": own,
                     "design": np.asarray(design, float).round(6).tolist(),
                     "feasible_fraction": kf / args.samples, "interval_95": [float(lo), float(hi)],
