@@ -468,6 +468,8 @@ def test_band_sigmas_sets_the_bands_k():
     assert robust.estimator_record(cfg())["band_sigmas"] == 3.0
     with pytest.raises(ValueError, match="band_sigmas must be > 0, got 0"):
         cfg(band_sigmas=0)
+    with pytest.raises(ValueError, match="band_sigmas applies to the sample and sigma"):
+        cfg(estimator="fosm", band_sigmas=2.0)
 
 
 def _det_doc(*designs):

@@ -125,6 +125,9 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
         (["--target", "1.5"], "argument --target: must be in (0, 1), got 1.5"),
         (["--floors", "1"], "need floors >= 2"),
         (["--estimator", "mc"], "argument --estimator: invalid choice"),
+        (["--band-sigmas", "0"], "argument --band-sigmas: must be > 0, got 0"),
+        (["--estimator", "fosm", "--band-sigmas", "2"],
+         "band_sigmas applies to the sample and sigma estimators"),
     ],
 )
 def test_bad_estimator_options_get_one_line(tmp_path, args, message):

@@ -56,6 +56,7 @@ from mjx_gait.cli import (
     interrupted_message,
     nonnegative_float,
     nonnegative_pair,
+    positive_float,
     positive_int,
     prepare,
     resolve,
@@ -68,7 +69,7 @@ KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
-    "robust_start",
+    "robust_start", "band_sigmas",
 )  # fmt: skip
 
 
@@ -154,6 +155,11 @@ def parse_args(argv):
         help="the robust stage's constraints beside the chance constraint: 3sigma (the "
         "paper's 3-sigma bands of X_d, R_d, Z_h; default) or none (the chance constraint "
         "alone; sample and sigma estimators)",
+    )  # fmt: skip
+    p.add_argument(
+        "--band-sigmas", type=positive_float, default=None,
+        help="k of the sample and sigma estimators' bands, |mu| + k sigma "
+        f"(default {robust.DEFAULTS['band_sigmas']:g}, the paper's; FOSM keeps 3)",
     )  # fmt: skip
     p.add_argument(
         "--chance-weight", type=nonnegative_float, default=None,

@@ -201,6 +201,9 @@ def check_estimator(cfg: dict) -> None:
                          "bands): use --estimator sample or sigma")  # fmt: skip
     if not float(cfg.get("band_sigmas", 3.0)) > 0:
         raise ValueError(f"band_sigmas must be > 0, got {cfg['band_sigmas']}")
+    if float(cfg.get("band_sigmas", 3.0)) != 3.0 and cfg["estimator"] == "fosm":
+        raise ValueError("band_sigmas applies to the sample and sigma estimators; FOSM's "
+                         "objective keeps the paper's 3σ bands")  # fmt: skip
     if not float(cfg["chance_weight"]) >= 0:
         raise ValueError(f"chance_weight must be >= 0, got {cfg['chance_weight']}")
     if cfg["sigma_rule"] not in ("ut", "gh"):
