@@ -37,6 +37,8 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
+from mjx_gait.robust.defaults import ROBUST_STARTS  # noqa: E402  (numpy only: no JAX)
+
 DEFAULT_CONFIGS = ("sa-P32=sa:1:32", "restarts-K4-P32=restarts:4:32", "sa-P64=sa:1:64")
 MC_SEED = 2026  #: mc seed of the study's samples, in the tuning stream
 
@@ -70,7 +72,7 @@ def main(argv=None) -> int:
     p.add_argument("--bands", default="none")
     p.add_argument("--chance-weight", type=float, default=1000.0)
     p.add_argument("--samples", type=int, default=256)
-    p.add_argument("--start-pick", choices=("best", "incumbents"), default="best",
+    p.add_argument("--start-pick", choices=ROBUST_STARTS, default="best",
                    help="the robust stage's start: best (the deterministic best) or incumbents "
                    "(robust.robust_start: the deterministic incumbent of least robust F)")
     p.add_argument("--out", default="runs/robust-study")

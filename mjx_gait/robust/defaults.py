@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjx_gait import search
+from mjx_gait.objective import K_SIGMA
 from mjx_gait.settings import RUN_DEFAULTS
 
 ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators (docs/robust.md)
@@ -41,7 +42,7 @@ DEFAULTS = {
     # beside the chance constraint ("3sigma"), or the chance constraint alone ("none"; the
     # sampled estimators only: FOSM's constraints are the bands)
     "bands": "3sigma",
-    "band_sigmas": 3.0,  # k of the sampled estimators' bands (|μ| + kσ): the paper's 3
+    "band_sigmas": K_SIGMA,  # k of the sampled estimators' bands (|μ| + kσ): the paper's 3
     "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
     "mc_samples": 1024,  # validation floors, from a stream no choice ever saw
     "mc_seed": 2024,  # seed of the validation floors (common to both designs)
@@ -160,6 +161,12 @@ def error_model(cfg: dict):
     return em.load(doc)
 
 
+def band_sigmas(cfg: dict) -> float:
+    """k [standard deviations] of the sampled estimators' bands |μ| + kσ: the config's, or
+    the paper's 3 (``objective.K_SIGMA``) for a config from before the key existed."""
+    return float(cfg.get("band_sigmas", K_SIGMA))
+
+
 def complete_config(cfg: dict) -> dict:
     """``cfg`` with the iteration counts that are None filled in (the deterministic stage's
     by its method, the robust stage's by ``ROBUST_ITERATIONS[estimator]``), and the move
@@ -199,9 +206,9 @@ def check_estimator(cfg: dict) -> None:
     if cfg.get("bands", "3sigma") == "none" and cfg["estimator"] == "fosm":
         raise ValueError("bands 'none' leaves FOSM no constraint (its constraints are the 3σ "
                          "bands): use --estimator sample or sigma")  # fmt: skip
-    if not float(cfg.get("band_sigmas", 3.0)) > 0:
+    if not band_sigmas(cfg) > 0:
         raise ValueError(f"band_sigmas must be > 0, got {cfg['band_sigmas']}")
-    if float(cfg.get("band_sigmas", 3.0)) != 3.0 and cfg["estimator"] == "fosm":
+    if band_sigmas(cfg) != K_SIGMA and cfg["estimator"] == "fosm":
         raise ValueError("band_sigmas applies to the sample and sigma estimators; FOSM's "
                          "objective keeps the paper's 3σ bands")  # fmt: skip
     if not float(cfg["chance_weight"]) >= 0:

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjx_gait import search
-from mjx_gait.robust.defaults import OPTIMIZER_STREAM, error_model, floor_seed
+from mjx_gait.robust.defaults import OPTIMIZER_STREAM, band_sigmas, error_model, floor_seed
 
 
 def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.0):
@@ -91,7 +91,7 @@ class SampledObjective:
         self.model.check_evaluator(evaluate)
         self.mean, self.sigma = self.model.mean, self.model.std
         # the bands' margin k [standard deviations]: the paper's 3 unless the config says
-        self.gamma, self.k = float(cfg["gamma"]), float(cfg.get("band_sigmas", obj.K_SIGMA))
+        self.gamma, self.k = float(cfg["gamma"]), band_sigmas(cfg)
         self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
         self.confidence = float(cfg["confidence"])
         self.bands = cfg.get("bands", "3sigma") == "3sigma"
@@ -225,14 +225,14 @@ def estimator_record(cfg: dict) -> dict:
                    target=cfg["target"], confidence=cfg["confidence"], bound="exact",
                    chance_weight=cfg["chance_weight"],
                    bands=cfg.get("bands", "3sigma"),
-                   band_sigmas=float(cfg.get("band_sigmas", 3.0)))  # fmt: skip
+                   band_sigmas=band_sigmas(cfg))  # fmt: skip
     elif est == "sigma":
         d = error_model(cfg).D
         rec.update(floors=2 * d + 1 if cfg["sigma_rule"] == "ut" else 3**d,
                    sigma_rule=cfg["sigma_rule"],
                    target=cfg["target"], chance_weight=cfg["chance_weight"],
                    bands=cfg.get("bands", "3sigma"),
-                   band_sigmas=float(cfg.get("band_sigmas", 3.0)))  # fmt: skip
+                   band_sigmas=band_sigmas(cfg))  # fmt: skip
     else:
         rec["weights"] = cfg["weights"]
     return rec

@@ -144,7 +144,8 @@ def robust_start(objective, det: dict, how: str = "best", last: int = N_INCUMBEN
     nominal floor is often among the most fragile: scoring the trail that led to it
     costs ``last`` proposals (measured: it helps only beside ``bands="none"``, and not at
     every seed, so it is not the default).  Each candidate is scored alone (one design a
-    call: the shapes the robust stage compiles anyway); the deterministic best wins ties
+    call: the shapes the one-proposal SA compiles anyway; a batch ``robust_method`` in MJX
+    compiles them once more); the deterministic best wins ties
     and is kept when no candidate's F is finite.
     """
     if how not in ROBUST_STARTS:
