@@ -69,7 +69,7 @@ KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
-    "robust_start", "band_sigmas",
+    "robust_start", "band_sigmas", "portfolio", "selection_samples",
 )  # fmt: skip
 
 
@@ -87,6 +87,8 @@ def probability(text: str) -> float:
 
 
 def parse_args(argv):
+    import argparse
+
     p = ArgParser(prog=PROG, description=describe(__doc__))
     p.add_argument(
         "--quick", action="store_true",
@@ -149,6 +151,18 @@ def parse_args(argv):
         help="where the robust stage starts: best (the deterministic best, the paper's Fig. "
         f"1; default) or incumbents (of the deterministic stage's last {robust.N_INCUMBENTS} "
         "incumbents, the one of least robust F on the first floor set)",
+    )  # fmt: skip
+    p.add_argument(
+        "--portfolio", action=argparse.BooleanOptionalAction, default=None,
+        help="after the robust stage set by --robust-start and --bands, run a second one from "
+        "the incumbents with no bands and keep the faster robust-feasible design whose exact "
+        "lower bound on --selection-samples samples of their own is >= --target (default: on "
+        "for --estimator sample and sigma, off for fosm; docs/robust.md)",
+    )  # fmt: skip
+    p.add_argument(
+        "--selection-samples", type=positive_int, default=None,
+        help="samples of the error model that choose between the portfolio's designs (default "
+        f"{robust.DEFAULTS['selection_samples']})",
     )  # fmt: skip
     p.add_argument(
         "--bands", choices=robust.BANDS, default=None,
@@ -229,9 +243,9 @@ def main(argv=None) -> int:
     ckpt_path = os.path.join(out_dir, ckpt.FILENAME)
     resume = (meta0, search.snapshot_from(*stored)) if stored else None
 
-    def saver(stage, det_doc=None):
+    def saver(stage, det_doc=None, members_done=None):
         meta = {"config": cfg, "kind": KIND, "stage": stage, "deterministic": det_doc,
-                "layout": layout}  # fmt: skip
+                "layout": layout, "robust_members": members_done or []}  # fmt: skip
         return lambda snap: search.save_snapshot(ckpt_path, snap, meta)
 
     print(f"start: {source}" + (f"; resuming the {meta0['stage']} stage" if meta0 else ""))

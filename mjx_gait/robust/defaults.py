@@ -16,6 +16,9 @@ BANDS = ("3sigma", "none")  #: the robust stage's 3σ bands: the paper's, or non
 #: where the robust stage starts (``robust.robust_start``): the deterministic best (the
 #: paper's Fig. 1), or the deterministic incumbent of least robust F
 ROBUST_STARTS = ("best", "incumbents")
+#: the portfolio's second robust stage (``robust.portfolio_members``): from the incumbents,
+#: the chance constraint alone (docs/robust.md "The portfolio")
+FAST_MEMBER = {"robust_start": "incumbents", "bands": "none"}
 
 DEFAULTS = {
     # deterministic stage: search.DEFAULTS' method (restarts, K = 16) for
@@ -26,6 +29,13 @@ DEFAULTS = {
     # deterministic stage's last 8 incumbents, the one of least robust F on the first floor
     # set; measured in docs/robust.md "Where the robust stage starts": not the default)
     "robust_start": "best",
+    # the portfolio (docs/robust.md "The portfolio"): the robust stage set by robust_start and
+    # bands, then FAST_MEMBER's, each from the same deterministic stage; the run keeps the
+    # fastest of their robust-feasible bests whose fraction on selection_samples samples of
+    # SELECTION_STREAM has an exact lower bound (at `confidence`) >= target.  None: on for
+    # the sample and sigma estimators, off for fosm (FAST_MEMBER has no bands, FOSM needs them)
+    "portfolio": None,
+    "selection_samples": 512,
     # the robust stage's estimator (docs/robust.md "Estimators"): "sample" (P floors per
     # proposal, chance constraint), "sigma" (sigma points) or "fosm" (the paper's Eq. 36)
     "estimator": "sample",
@@ -75,6 +85,7 @@ QUICK = {
     "renew_every": 5,
     "target": 0.8,
     "confidence": 0.8,
+    "selection_samples": 16,
 }
 #: robust iterations by estimator when none are given (the pipeline's 30-minute budget on
 #: the 2-core CPU for sample; the paper's 1200 for fosm; docs/robust.md)
@@ -88,6 +99,9 @@ ROBUST_STEPS = {"sample": (0.1, 0.005), "sigma": (0.1, 0.005), "fosm": (0.1, 0.0
 #: optimizer's floor sets, the pipeline's validation (seen by no choice of settings or
 #: designs) and the studies' and tuning's (benchmarks/estimators.py validates on it)
 OPTIMIZER_STREAM, VALIDATION_STREAM, TUNING_STREAM = 16001, 16002, 16003
+#: the portfolio's selection samples: a stream of their own, so that neither the optimizer's
+#: floor sets nor the validation's samples choose between the portfolio's designs
+SELECTION_STREAM = 16004
 
 
 def floor_seed(stream: int, seed: int, index: int = 0) -> int:
@@ -183,6 +197,8 @@ def complete_config(cfg: dict) -> dict:
             a if cfg.get("robust_step_start") is None else cfg["robust_step_start"]
         )
         cfg["robust_step_end"] = b if cfg.get("robust_step_end") is None else cfg["robust_step_end"]
+    if cfg.get("portfolio") is None:
+        cfg["portfolio"] = cfg["estimator"] != "fosm"
     check_estimator(cfg)
     return cfg
 
@@ -206,6 +222,11 @@ def check_estimator(cfg: dict) -> None:
     if cfg.get("bands", "3sigma") == "none" and cfg["estimator"] == "fosm":
         raise ValueError("bands 'none' leaves FOSM no constraint (its constraints are the 3σ "
                          "bands): use --estimator sample or sigma")  # fmt: skip
+    if cfg.get("portfolio") and cfg["estimator"] == "fosm":
+        raise ValueError("the portfolio's second stage has no bands, which FOSM needs: use "
+                         "--no-portfolio with --estimator fosm")  # fmt: skip
+    if cfg.get("portfolio") and not int(cfg.get("selection_samples", 0)) >= 1:
+        raise ValueError(f"selection_samples must be >= 1, got {cfg['selection_samples']}")
     if not band_sigmas(cfg) > 0:
         raise ValueError(f"band_sigmas must be > 0, got {cfg['band_sigmas']}")
     if band_sigmas(cfg) != K_SIGMA and cfg["estimator"] == "fosm":

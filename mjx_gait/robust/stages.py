@@ -16,7 +16,14 @@ import numpy as np
 from mjx_gait import results as res
 from mjx_gait import search
 from mjx_gait.engine import Evaluator
-from mjx_gait.robust.defaults import ROBUST_STARTS, error_model, robust_config
+from mjx_gait.robust.defaults import (
+    FAST_MEMBER,
+    ROBUST_STARTS,
+    SELECTION_STREAM,
+    error_model,
+    floor_seed,
+    robust_config,
+)
 from mjx_gait.robust.objectives import estimator_record, stage_objective
 from mjx_gait.robust.report import format_robust_history
 from mjx_gait.robust.validation import validate
@@ -42,7 +49,9 @@ def pipeline(
     (default ``evaluate``).
     ``cfg``: a full config (``config(...)``); ``start``: (4, 5) design [deg].
     ``saver(stage, det_doc)`` returns the ``checkpoint`` callable of ``search.run``
-    for a stage; ``resume``: (checkpoint meta, snapshot) to continue; ``echo``: a
+    for a stage (``saver(stage, det_doc, members_done)`` once a portfolio member has
+    finished: the records a resume skips, kept in the checkpoint as ``robust_members``);
+    ``resume``: (checkpoint meta, snapshot) to continue; ``echo``: a
     callable given each stage's table as it comes (e.g. ``print``; None: silent).
     ``progress``: as ``search.run``'s.  The command writes the files; notebooks call this
     directly.
@@ -75,8 +84,12 @@ def pipeline(
     meta0, snap0 = resume if resume else (None, None)
     det = meta0.get("deterministic") if meta0 else None
 
-    def checkpoint(stage, det_doc=None):
-        return None if saver is None else saver(stage, det_doc)
+    def checkpoint(stage, det_doc=None, members_done=()):
+        if saver is None:
+            return None
+        if members_done:  # the portfolio's finished robust stages, kept for a resume
+            return saver(stage, det_doc, [dict(r) for r in members_done])
+        return saver(stage, det_doc)
 
     common = dict(method=cfg["method"], progress=progress, checkpoint_every=checkpoint_every)
     if det is None:
@@ -95,20 +108,36 @@ def pipeline(
     if det["best"]["feasible"]:
         t1 = time.perf_counter()
         rob_ev = jacobian_evaluator() if cfg["estimator"] == "fosm" else evaluate
-        objective = stage_objective(rob_ev, cfg)
-        # a run from before robust_start existed started from the deterministic best
-        rob_start, start_record = robust_start(objective, det, cfg.get("robust_start", "best"))
-        echo(describe_start(start_record))
-        rob = search.run(
-            objective, rob_start,
-            iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
-            config=robust_config(cfg), label="robust " + cfg["robust_method"].upper(),
-            checkpoint=checkpoint("robust", det), resume=snap0,
-            **dict(common, method=cfg["robust_method"]),
-        )  # fmt: skip
-        rob.update(estimator_record(cfg), engine=rob_ev.engine, start=start_record)
+        members = portfolio_members(cfg)
+        # the members a resumed run had finished (their records, from the checkpoint)
+        done = list(meta0.get("robust_members") or []) if meta0 else []
+        for i, member in enumerate(members):
+            if i < len(done):
+                continue
+            mcfg = dict(cfg, **member)
+            objective = stage_objective(rob_ev, mcfg)
+            rob_start, start_record = robust_start(objective, det, member["robust_start"])
+            label = "robust " + cfg["robust_method"].upper()
+            if len(members) > 1:
+                label += f" {i + 1}/{len(members)} ({describe_member(member)})"
+                echo(f"{label}:")
+            echo(describe_start(start_record))
+            run = search.run(
+                objective, rob_start,
+                iterations=cfg["robust_iterations"], seed=cfg["seed"] + 1,
+                config=robust_config(mcfg), label=label,
+                checkpoint=checkpoint("robust", det, done), resume=snap0,
+                **dict(common, method=cfg["robust_method"]),
+            )  # fmt: skip
+            snap0 = None
+            run.update(estimator_record(mcfg), engine=rob_ev.engine, start=start_record)
+            done.append(run)
+            echo(format_robust_history(run["history"]))
+        rob = done[0]
+        if len(members) > 1:
+            rob = choose_member(done, members, evaluate, cfg)
+            echo(describe_portfolio(rob["portfolio"]))
         walls["robust_s"] = round(time.perf_counter() - t1, 2)
-        echo(format_robust_history(rob["history"]))
     else:
         echo("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
     doc = {
@@ -179,6 +208,98 @@ def describe_start(record: dict) -> str:
     score = "no finite F" if f is None else f"robust F {f:.1f}"
     return (f"robust stage: starts from the deterministic incumbent of it. {record['iteration']} "
             f"({score}, the least of {record['proposals']} incumbents on the first floor set)")
+
+
+def portfolio_members(cfg: dict) -> list[dict]:
+    """The robust stages a run makes (docs/robust.md "The portfolio"): the one set by
+    ``robust_start`` and ``bands``, then, with ``cfg["portfolio"]``, ``FAST_MEMBER``'s
+    (from the deterministic incumbents, the chance constraint alone) unless it is the same."""
+    first = {"robust_start": cfg.get("robust_start", "best"), "bands": cfg.get("bands", "3sigma")}
+    if not cfg.get("portfolio") or first == FAST_MEMBER:
+        return [first]
+    return [first, dict(FAST_MEMBER)]
+
+
+def describe_member(member: dict) -> str:
+    """A portfolio member in words, e.g. ``best, 3sigma bands``."""
+    bands = "no bands" if member["bands"] == "none" else f"{member['bands']} bands"
+    return f"{member['robust_start']}, {bands}"
+
+
+def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) -> dict:
+    """The portfolio's pick → the chosen run's record with ``portfolio`` (every member's
+    settings, in-loop best, selection figures, and the other members' whole records).
+
+    Each member's robust-feasible best runs on the same ``cfg["selection_samples"]`` draws
+    of the run's error model from ``SELECTION_STREAM`` (seed ``cfg["seed"]``; never the
+    optimizer's floor sets nor the validation's samples).  A design is *admitted* when the
+    exact one-sided lower bound (Clopper–Pearson, at ``cfg["confidence"]``) of its feasible
+    fraction there is ≥ ``cfg["target"]``, the chance constraint the stage itself met on its
+    own floors.  The pick: the admitted design of largest mean Y_d on the selection samples;
+    with none admitted, the one of largest lower bound; with no robust-feasible best at
+    all, the first member (as a run without the portfolio).  Ties go to the earlier member.
+    """
+    from mjx_gait import uncertainty as unc
+
+    feasible = [i for i, r in enumerate(runs) if r["best"]["feasible"]]
+    rows = [{**m, "best_iteration": int(r["best"]["iteration"]),
+             "robust_feasible": bool(r["best"]["feasible"]),
+             "in_loop_y_d": _y_d(r["best"])}
+            for m, r in zip(members, runs, strict=True)]  # fmt: skip
+    n = int(cfg["selection_samples"])
+    seed = floor_seed(SELECTION_STREAM, cfg["seed"])
+    record = {"members": rows, "selection_samples": n, "selection_seed": seed,
+              "rule": "largest mean Y_d of those whose exact lower bound >= target"}  # fmt: skip
+    pick = 0
+    if feasible:
+        x = np.stack([np.asarray(runs[i]["best"]["design"], float) for i in feasible])
+        est = unc.sample_estimate(x, error_model(cfg).random(n, seed), evaluator=evaluate,
+                                  confidence=float(cfg["confidence"]), chunk=unc.MC_CHUNK,
+                                  method="monte-carlo")  # fmt: skip
+        frac = np.asarray(est.feasible_fraction, float)
+        lower = np.asarray(est.feasible_lower, float)
+        mean_yd = np.asarray(est.mean.y_d, float)
+        for j, i in enumerate(feasible):
+            rows[i]["selection"] = {
+                "feasible_fraction": round(float(frac[j]), 4),
+                "feasible_lower": round(float(lower[j]), 4),
+                "mean_y_d": round(float(mean_yd[j]), 4) if np.isfinite(mean_yd[j]) else None,
+                "admitted": bool(lower[j] >= float(cfg["target"])),
+            }
+        admitted = [j for j, i in enumerate(feasible) if rows[i]["selection"]["admitted"]]
+        if admitted:
+            j = max(admitted, key=lambda j: (np.nan_to_num(mean_yd[j], nan=-np.inf), -j))
+        else:
+            j = max(range(len(feasible)), key=lambda j: (lower[j], -j))
+        pick = feasible[j]
+    record["chosen"] = pick
+    for i, row in enumerate(rows):
+        row["chosen"] = i == pick
+    record["others"] = [r for i, r in enumerate(runs) if i != pick]
+    return {**runs[pick], "portfolio": record}
+
+
+def _y_d(best: dict):
+    v = (best.get("outcome") or {}).get("y_d")
+    return None if v is None else round(float(v), 4)
+
+
+def describe_portfolio(record: dict) -> str:
+    """Lines on the portfolio's members and its pick (``choose_member``'s record)."""
+    lines = [f"portfolio: {len(record['members'])} robust stages, selection on "
+             f"{record['selection_samples']} samples of their own"]  # fmt: skip
+    for i, m in enumerate(record["members"]):
+        head = f"  {i + 1}. {describe_member(m)}:"
+        if not m["robust_feasible"]:
+            lines.append(f"{head} no robust-feasible design")
+            continue
+        sel = m["selection"]
+        mean = "n/a" if sel["mean_y_d"] is None else f"{sel['mean_y_d']:.1f} mm"
+        lines.append(f"{head} it. {m['best_iteration']}, feasible {sel['feasible_fraction']:.3f}"
+                     f" (lower bound {sel['feasible_lower']:.3f}"
+                     f"{'' if sel['admitted'] else ', not admitted'}), mean Y_d {mean}"
+                     + ("  <- kept" if m["chosen"] else ""))  # fmt: skip
+    return "\n".join(lines)
 
 
 def validated_designs(doc: dict) -> dict:
