@@ -526,3 +526,90 @@ def test_a_robust_start_whose_candidates_all_score_inf_is_the_deterministic_best
     start, rec = robust.robust_start(Inf(), _det_doc(a, b), "incumbents")
     np.testing.assert_array_equal(start, b)
     assert rec["iteration"] == 20 and rec["objective"] is None
+
+
+def _run_record(design, feasible=True, iteration=7):
+    """A robust stage's record as ``choose_member`` reads it (its best)."""
+    d = np.asarray(design, float)
+    return {"best": {"design": d.tolist(), "feasible": feasible, "iteration": iteration,
+                     "outcome": {"y_d": 200.0 - d[1, 0] ** 2}}}  # fmt: skip
+
+
+def _fake_design(flatten, reach=36.0):
+    d = np.zeros((4, 5))
+    d[1, 0], d[2, 0] = flatten, reach
+    return d
+
+
+def test_the_portfolio_keeps_the_fastest_design_that_holds_on_its_selection_samples():
+    """On FakeEvaluator: the flat V (design[1, 0] = 6.9: Y_d 152.4 mm, feasible almost
+    everywhere), the sharp V (0: Y_d 200 mm, feasible only where |u_f − 0.1| ≤ 0.005, about
+    38 %), and a V between (6.0: Y_d 164 mm, |u_f − 0.1| ≤ 0.029, about 99.6 %).  The sharp
+    one is fastest but not admitted; the one between is kept.  Every design runs on the same
+    ``selection_samples`` draws of the error model from ``SELECTION_STREAM``."""
+    from mjx_gait.robust.stages import describe_portfolio
+
+    c = cfg(selection_samples=512)
+    members = [{"robust_start": "best", "bands": "3sigma"}, dict(robust.FAST_MEMBER),
+               {"robust_start": "best", "bands": "none"}]  # fmt: skip
+    runs = [_run_record(_fake_design(6.9)), _run_record(_fake_design(0.0)),
+            _run_record(_fake_design(6.0))]  # fmt: skip
+    class Recording(FakeEvaluator):
+        envs = []
+
+        def __call__(self, designs, env):
+            self.envs.append(np.asarray(env, float))
+            return super().__call__(designs, env)
+
+    ev = Recording()
+    rec = robust.choose_member(runs, members, ev, c)
+    port = rec["portfolio"]
+    assert port["chosen"] == 2 and rec["best"] == runs[2]["best"]
+    sel = [m["selection"] for m in port["members"]]
+    assert [s["admitted"] for s in sel] == [True, False, True]
+    assert sel[1]["feasible_fraction"] == pytest.approx(0.38, abs=0.06)
+    assert sel[2]["mean_y_d"] == pytest.approx(164.0) and sel[0]["mean_y_d"] == pytest.approx(
+        200 - 6.9**2)  # fmt: skip
+    assert [m["chosen"] for m in port["members"]] == [False, False, True]
+    assert port["others"] == [runs[0], runs[1]]
+    assert "<- kept" in describe_portfolio(port).splitlines()[3]
+    # one call, the 512 draws of SELECTION_STREAM at the run's seed, common to the designs
+    seed = robust.floor_seed(robust.SELECTION_STREAM, c["seed"])
+    assert port["selection_seed"] == seed
+    np.testing.assert_array_equal(np.concatenate(ev.envs, axis=1)[0],
+                                  robust.error_model(c).random(512, seed))  # fmt: skip
+    assert all(n == 3 for n, _ in ev.calls)
+    # without the one between, the flat V: the sharp one's speed does not buy it in
+    rec = robust.choose_member(runs[:2], members[:2], FakeEvaluator(), c)
+    assert rec["portfolio"]["chosen"] == 0
+    # a member with no robust-feasible best is never kept; with none at all, the first
+    rec = robust.choose_member([_run_record(_fake_design(6.9), feasible=False), runs[1]],
+                               members[:2], FakeEvaluator(), c)  # fmt: skip
+    assert rec["portfolio"]["chosen"] == 1  # not admitted, but the only robust-feasible one
+    assert "selection" not in rec["portfolio"]["members"][0]
+    none = [_run_record(_fake_design(6.9), feasible=False)] * 2
+    ev = FakeEvaluator()
+    rec = robust.choose_member(none, members[:2], ev, c)
+    assert rec["portfolio"]["chosen"] == 0 and not ev.calls
+    assert "no robust-feasible design" in describe_portfolio(rec["portfolio"])
+
+
+def test_the_portfolio_rule_and_its_members():
+    from mjx_gait.robust.stages import pick_member
+
+    assert pick_member([0.96, 0.99], [150.0, 120.0], 0.95) == 0  # both admitted: faster
+    assert pick_member([0.94, 0.99], [150.0, 120.0], 0.95) == 1  # the faster fails the bound
+    assert pick_member([0.90, 0.93], [150.0, 120.0], 0.95) == 1  # none: the larger bound
+    assert pick_member([0.97, 0.97], [130.0, 130.0], 0.95) == 0  # ties: the first
+    assert pick_member([0.97, 0.97], [np.nan, 100.0], 0.95) == 1
+    assert robust.portfolio_members(cfg()) == [{"robust_start": "best", "bands": "3sigma"},
+                                               robust.FAST_MEMBER]  # fmt: skip
+    assert robust.portfolio_members(cfg(portfolio=False)) == [
+        {"robust_start": "best", "bands": "3sigma"}]  # fmt: skip
+    assert robust.portfolio_members(cfg(**robust.FAST_MEMBER)) == [robust.FAST_MEMBER]
+    assert cfg()["portfolio"] is True and cfg(estimator="sigma")["portfolio"] is True
+    assert cfg(estimator="fosm")["portfolio"] is False
+    with pytest.raises(ValueError, match="use --no-portfolio with --estimator fosm"):
+        cfg(estimator="fosm", portfolio=True)
+    with pytest.raises(ValueError, match="selection_samples must be >= 1"):
+        cfg(selection_samples=0)

@@ -128,6 +128,8 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
         (["--band-sigmas", "0"], "argument --band-sigmas: must be > 0, got 0"),
         (["--estimator", "fosm", "--band-sigmas", "2"],
          "band_sigmas applies to the sample and sigma estimators"),
+        (["--estimator", "fosm", "--portfolio"], "use --no-portfolio with --estimator fosm"),
+        (["--selection-samples", "0"], "argument --selection-samples: must be"),
     ],
 )
 def test_bad_estimator_options_get_one_line(tmp_path, args, message):
@@ -311,11 +313,12 @@ def make_evaluator(model=None, **kw):  # MJX -> the analytic stand-in (no compil
     return E.Evaluator.from_rollout(_toy_rollout, params=kw["params"])
 E.make_evaluator = make_evaluator
 stop = int(os.environ.get("STOP_AT_ROBUST_SAVE", "0"))
+member = int(os.environ.get("STOP_IN_MEMBER", "0"))  # 0: the portfolio's first robust stage
 saves = []
 real_save = S.save_snapshot
-def save_snapshot(path, snap, meta):  # Ctrl-C right after the stop-th robust checkpoint
+def save_snapshot(path, snap, meta):  # Ctrl-C right after that member's stop-th checkpoint
     real_save(path, snap, meta)
-    if meta["stage"] == "robust":
+    if meta["stage"] == "robust" and len(meta["robust_members"]) == member:
         saves.append(1)
         if len(saves) == stop:
             raise KeyboardInterrupt
@@ -327,33 +330,46 @@ sys.exit(robust.main(sys.argv[1:]))
 
 def test_a_resumed_run_with_an_error_model_is_byte_identical(tmp_path):
     """``--uncertainty hobby --engine c`` (C MuJoCo, full 4.8 s; FOSM on an analytic
-    stand-in): stopped after its second robust checkpoint and resumed, the run writes
-    the results and tables of the uninterrupted run, byte for byte."""
+    stand-in): stopped after the second checkpoint of the portfolio's first robust stage,
+    and of its second, and resumed, the run writes the results and tables of the
+    uninterrupted run, byte for byte."""
     import os
     import subprocess
     import sys
     from pathlib import Path
 
-    def run(out, *extra, stop=0):
+    def run(out, *extra, stop=0, member=0):
         return subprocess.run(
             [sys.executable, "-c", _CLI_HOBBY, "--uncertainty", "hobby", "--engine", "c",
              "--quick", "--method", "sa", "--iterations", "2", "--robust-iterations", "4",
              "--mc-samples", "4", "--checkpoint-every", "1", "--no-progress", "--no-figures",
              "--out", str(out), *extra],
             capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent,
-            env={**os.environ, "STOP_AT_ROBUST_SAVE": str(stop)},
+            env={**os.environ, "STOP_AT_ROBUST_SAVE": str(stop), "STOP_IN_MEMBER": str(member)},
         )  # fmt: skip
 
     ref = run(tmp_path / "ref")
     assert ref.returncode == 0, ref.stderr
-    cut = run(tmp_path / "cut", stop=2)
-    assert cut.returncode == 130 and "--resume" in cut.stderr, cut.stderr
-    resumed = subprocess.run(
-        [sys.executable, "-c", _CLI_HOBBY, "--resume", str(tmp_path / "cut"), "--no-progress",
-         "--no-figures"], capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent,
-    )  # fmt: skip
-    assert resumed.returncode == 0, resumed.stderr
     doc = json.loads((tmp_path / "ref" / "results.json").read_text())
     assert doc["config"]["error_model"]["name"] == "hobby"
-    for name in ("results.json", "tab3.csv", "tab5.csv", "tab6.csv", "validation.csv"):
-        assert (tmp_path / "ref" / name).read_bytes() == (tmp_path / "cut" / name).read_bytes()
+    assert len(doc["robust"]["portfolio"]["members"]) == 2
+    for member in (0, 1):
+        cut = tmp_path / f"cut{member}"
+        proc = run(cut, stop=2, member=member)
+        assert proc.returncode == 130 and "--resume" in proc.stderr, proc.stderr
+        meta, _ = ckpt_load(cut)
+        assert len(meta["robust_members"]) == member
+        resumed = subprocess.run(
+            [sys.executable, "-c", _CLI_HOBBY, "--resume", str(cut), "--no-progress",
+             "--no-figures"], capture_output=True, text=True, timeout=900,
+            cwd=Path(__file__).parent,
+        )  # fmt: skip
+        assert resumed.returncode == 0, resumed.stderr
+        for name in ("results.json", "tab3.csv", "tab5.csv", "tab6.csv", "validation.csv"):
+            assert (tmp_path / "ref" / name).read_bytes() == (cut / name).read_bytes(), name
+
+
+def ckpt_load(folder):
+    from mjx_gait import checkpoint as ckpt
+
+    return ckpt.load(str(folder / ckpt.FILENAME))

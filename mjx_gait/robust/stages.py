@@ -266,17 +266,23 @@ def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) ->
                 "mean_y_d": round(float(mean_yd[j]), 4) if np.isfinite(mean_yd[j]) else None,
                 "admitted": bool(lower[j] >= float(cfg["target"])),
             }
-        admitted = [j for j, i in enumerate(feasible) if rows[i]["selection"]["admitted"]]
-        if admitted:
-            j = max(admitted, key=lambda j: (np.nan_to_num(mean_yd[j], nan=-np.inf), -j))
-        else:
-            j = max(range(len(feasible)), key=lambda j: (lower[j], -j))
-        pick = feasible[j]
+        pick = feasible[pick_member(lower, mean_yd, float(cfg["target"]))]
     record["chosen"] = pick
     for i, row in enumerate(rows):
         row["chosen"] = i == pick
     record["others"] = [r for i, r in enumerate(runs) if i != pick]
     return {**runs[pick], "portfolio": record}
+
+
+def pick_member(lower, mean_y_d, target: float) -> int:
+    """``choose_member``'s rule on its figures → the index kept: of those with ``lower``
+    (exact lower bound of the feasible fraction) ≥ ``target``, the one of largest ``mean_y_d``
+    [mm] (NaN counts as -inf); with none, the one of largest ``lower``; ties: the first."""
+    lower, mean = np.asarray(lower, float), np.asarray(mean_y_d, float)
+    admitted = [j for j in range(len(lower)) if lower[j] >= target]
+    if admitted:
+        return max(admitted, key=lambda j: (np.nan_to_num(mean[j], nan=-np.inf), -j))
+    return max(range(len(lower)), key=lambda j: (lower[j], -j))
 
 
 def _y_d(best: dict):
