@@ -42,6 +42,17 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     assert rob["outcome"]["feasible_lower"] == pytest.approx(0.2 ** (1 / 8), abs=1e-4)
     assert (doc["deterministic"]["engine"], r["engine"]) == ("c", "c")  # ROBUST_TINY
     assert {"feasible_fraction", "feasible_lower", "floors"} <= set(rob["outcome"])
+    # the portfolio (on by default): two robust stages, the kept one is the robust section,
+    # chosen on samples of SELECTION_STREAM (the quick budget's 16), the other one recorded
+    port = r["portfolio"]
+    assert [(m["robust_start"], m["bands"]) for m in port["members"]] == [
+        ("best", "3sigma"), ("incumbents", "none")]  # fmt: skip
+    assert port["selection_samples"] == 16 and len(port["others"]) == 1
+    kept = port["members"][port["chosen"]]
+    assert kept["chosen"] and kept["selection"]["feasible_fraction"] >= 0
+    assert kept["best_iteration"] == rob["iteration"]
+    assert "portfolio: 2 robust stages" in proc.stdout and "<- kept" in proc.stdout
+    assert f"kept from robust stage {port['chosen'] + 1} of 2" in proc.stdout
     v = doc["validation"]
     assert v["samples"] == 4 and v["floor_seed"] not in r["floor_seeds"]
     lo, hi = v["designs"]["deterministic"]["feasible_interval_95"]

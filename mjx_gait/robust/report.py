@@ -121,6 +121,12 @@ def _f(v):
     return f"{'-':>9}" if v is None else f"{v:9.3f}"
 
 
+def describe_member(member: dict) -> str:
+    """A portfolio member (``robust.portfolio_members``) in words, e.g. ``best, 3sigma bands``."""
+    bands = "no bands" if member["bands"] == "none" else f"{member['bands']} bands"
+    return f"{member['robust_start']}, {bands}"
+
+
 def summary(doc: dict, walls: dict) -> str:
     d = doc["deterministic"]["best"]
     o = d["outcome"]
@@ -141,6 +147,11 @@ def summary(doc: dict, walls: dict) -> str:
             f"mu_Rd {r['r_d']:.2f} deg (3 sigma {_s(r['sigma_r_d'], 3)}), "
             f"{'feasible' if b['feasible'] else 'NOT feasible'}"
         )
+        port = rob.get("portfolio")
+        if port:
+            m = port["members"][port["chosen"]]
+            lines.append(f"  kept from robust stage {port['chosen'] + 1} of "
+                         f"{len(port['members'])} ({describe_member(m)}; the portfolio)")
     engines = stage_engines(doc)
     if engines:
         lines.append("  engines: " + ", ".join(f"{k} {v}" for k, v in engines.items()))

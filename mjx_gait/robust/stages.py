@@ -25,7 +25,7 @@ from mjx_gait.robust.defaults import (
     robust_config,
 )
 from mjx_gait.robust.objectives import estimator_record, stage_objective
-from mjx_gait.robust.report import format_robust_history
+from mjx_gait.robust.report import describe_member, format_robust_history
 from mjx_gait.robust.validation import validate
 
 
@@ -218,12 +218,6 @@ def portfolio_members(cfg: dict) -> list[dict]:
     if not cfg.get("portfolio") or first == FAST_MEMBER:
         return [first]
     return [first, dict(FAST_MEMBER)]
-
-
-def describe_member(member: dict) -> str:
-    """A portfolio member in words, e.g. ``best, 3sigma bands``."""
-    bands = "no bands" if member["bands"] == "none" else f"{member['bands']} bands"
-    return f"{member['robust_start']}, {bands}"
 
 
 def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) -> dict:
