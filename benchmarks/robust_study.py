@@ -99,12 +99,13 @@ def main(argv=None) -> int:
         seed = int(doc["config"]["seed"])
         for name, method, k, n_floors, extra in configs:
             iterations = max(1, round(args.proposals * 32 / (k * n_floors)))
-            cfg = robust.config(
+            settings = dict(
                 seed=seed, uncertainty=args.uncertainty, robust_method=method, replicas=k,
                 floors=n_floors, screen=min(8, n_floors), robust_iterations=iterations,
                 target=args.target, confidence=args.confidence, bands=args.bands,
-                chance_weight=args.chance_weight, engine="c", **extra,
+                chance_weight=args.chance_weight, engine="c",
             )  # fmt: skip
+            cfg = robust.config(**{**settings, **extra})  # a config's entries win
             t0 = time.perf_counter()
             objective = stage_objective(ev, cfg)
             first, picked = robust_start(objective, doc["deterministic"], args.start_pick)

@@ -602,11 +602,20 @@ def test_the_portfolio_rule_and_its_members():
     assert pick_member([0.90, 0.93], [150.0, 120.0], 0.95) == 1  # none: the larger bound
     assert pick_member([0.97, 0.97], [130.0, 130.0], 0.95) == 0  # ties: the first
     assert pick_member([0.97, 0.97], [np.nan, 100.0], 0.95) == 1
-    assert robust.portfolio_members(cfg()) == [{"robust_start": "best", "bands": "3sigma"},
-                                               robust.FAST_MEMBER]  # fmt: skip
-    assert robust.portfolio_members(cfg(portfolio=False)) == [
-        {"robust_start": "best", "bands": "3sigma"}]  # fmt: skip
-    assert robust.portfolio_members(cfg(**robust.FAST_MEMBER)) == [robust.FAST_MEMBER]
+    first = {"robust_start": "best", "bands": "3sigma", "chance_weight": 100.0}
+    fast = {**robust.FAST_MEMBER, "chance_weight": 100.0}
+    assert robust.FIRM_MEMBER == {**robust.FAST_MEMBER, "chance_weight": 1000.0}
+    w100 = cfg(chance_weight=100.0)  # the default weight (this module's cfg uses 500)
+    assert robust.portfolio_members(w100) == [first, fast, robust.FIRM_MEMBER]
+    assert robust.portfolio_members(dict(w100, portfolio=False)) == [first]
+    # a member the same as an earlier one is not run twice
+    assert robust.portfolio_members(dict(w100, **robust.FAST_MEMBER)) == [
+        fast, robust.FIRM_MEMBER]  # fmt: skip
+    assert robust.portfolio_members(cfg(chance_weight=1000.0)) == [
+        {**first, "chance_weight": 1000.0}, robust.FIRM_MEMBER]  # fmt: skip
+    # FAST_MEMBER takes the config's chance weight, FIRM_MEMBER keeps its own
+    assert robust.portfolio_members(cfg(chance_weight=300.0))[1:] == [
+        {**robust.FAST_MEMBER, "chance_weight": 300.0}, robust.FIRM_MEMBER]  # fmt: skip
     assert cfg()["portfolio"] is True and cfg(estimator="sigma")["portfolio"] is True
     assert cfg(estimator="fosm")["portfolio"] is False
     with pytest.raises(ValueError, match="use --no-portfolio with --estimator fosm"):

@@ -42,17 +42,24 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     assert rob["outcome"]["feasible_lower"] == pytest.approx(0.2 ** (1 / 8), abs=1e-4)
     assert (doc["deterministic"]["engine"], r["engine"]) == ("c", "c")  # ROBUST_TINY
     assert {"feasible_fraction", "feasible_lower", "floors"} <= set(rob["outcome"])
-    # the portfolio (on by default): two robust stages, the kept one is the robust section,
-    # chosen on samples of SELECTION_STREAM (the quick budget's 16), the other one recorded
+    # the portfolio (on by default): three robust stages, the kept one is the robust section,
+    # chosen on samples of SELECTION_STREAM (the quick budget's 16), the others recorded,
+    # each stage run at its own chance weight
     port = r["portfolio"]
-    assert [(m["robust_start"], m["bands"]) for m in port["members"]] == [
-        ("best", "3sigma"), ("incumbents", "none")]  # fmt: skip
-    assert port["selection_samples"] == 16 and len(port["others"]) == 1
+    assert [(m["robust_start"], m["bands"], m["chance_weight"]) for m in port["members"]] == [
+        ("best", "3sigma", 100.0), ("incumbents", "none", 100.0),
+        ("incumbents", "none", 1000.0)]  # fmt: skip
+    assert port["selection_samples"] == 16 and len(port["others"]) == 2
+    runs = [o for o in port["others"]]
+    runs.insert(port["chosen"], r)
+    assert [x["chance_weight"] for x in runs] == [100.0, 100.0, 1000.0]
+    assert [x["bands"] for x in runs] == ["3sigma", "none", "none"]
     kept = port["members"][port["chosen"]]
     assert kept["chosen"] and kept["selection"]["feasible_fraction"] >= 0
     assert kept["best_iteration"] == rob["iteration"]
-    assert "portfolio: 2 robust stages" in proc.stdout and "<- kept" in proc.stdout
-    assert f"kept from robust stage {port['chosen'] + 1} of 2" in proc.stdout
+    assert "portfolio: 3 robust stages" in proc.stdout and "<- kept" in proc.stdout
+    assert f"kept from robust stage {port['chosen'] + 1} of 3" in proc.stdout
+    assert "incumbents, no bands, w_c 1000:" in proc.stdout
     v = doc["validation"]
     assert v["samples"] == 4 and v["floor_seed"] not in r["floor_seeds"]
     lo, hi = v["designs"]["deterministic"]["feasible_interval_95"]
@@ -342,7 +349,7 @@ sys.exit(robust.main(sys.argv[1:]))
 def test_a_resumed_run_with_an_error_model_is_byte_identical(tmp_path):
     """``--uncertainty hobby --engine c`` (C MuJoCo, full 4.8 s; FOSM on an analytic
     stand-in): stopped after the second checkpoint of the portfolio's first robust stage,
-    and of its second, and resumed, the run writes the results and tables of the
+    and of its third, and resumed, the run writes the results and tables of the
     uninterrupted run, byte for byte."""
     import os
     import subprocess
@@ -363,8 +370,8 @@ def test_a_resumed_run_with_an_error_model_is_byte_identical(tmp_path):
     assert ref.returncode == 0, ref.stderr
     doc = json.loads((tmp_path / "ref" / "results.json").read_text())
     assert doc["config"]["error_model"]["name"] == "hobby"
-    assert len(doc["robust"]["portfolio"]["members"]) == 2
-    for member in (0, 1):
+    assert len(doc["robust"]["portfolio"]["members"]) == 3
+    for member in (0, 2):  # inside the first stage, and inside the last with two finished
         cut = tmp_path / f"cut{member}"
         proc = run(cut, stop=2, member=member)
         assert proc.returncode == 130 and "--resume" in proc.stderr, proc.stderr

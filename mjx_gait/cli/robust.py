@@ -154,10 +154,11 @@ def parse_args(argv):
     )  # fmt: skip
     p.add_argument(
         "--portfolio", action=argparse.BooleanOptionalAction, default=None,
-        help="after the robust stage set by --robust-start and --bands, run a second one from "
-        "the incumbents with no bands and keep the faster robust-feasible design whose exact "
-        "lower bound on --selection-samples samples of their own is >= --target (default: on "
-        "for --estimator sample and sigma, off for fosm; docs/robust.md)",
+        help="after the robust stage set by --robust-start and --bands, run two more from "
+        "the incumbents with no bands (chance weight --chance-weight, then 1000) and keep the "
+        "fastest robust-feasible design whose exact lower bound on --selection-samples "
+        "samples of their own is >= --target (default: on for --estimator sample and sigma, "
+        "off for fosm; docs/robust.md)",
     )  # fmt: skip
     p.add_argument(
         "--selection-samples", type=positive_int, default=None,

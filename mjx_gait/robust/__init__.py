@@ -18,10 +18,11 @@ writes the files.  The stages, with the defaults:
    80 % lower bound of P(feasible) (robust-feasible: every g_j ≤ 0 and L ≥ 0.95, i.e. all
    32 floors feasible).  ``estimator="sigma"``: sigma points (400 iterations);
    ``estimator="fosm"``: the paper's Eq. 28 with FOSM σ (Eq. 36, ``jax.jacfwd``; 1200).
-   The portfolio (``portfolio``, on for sample and sigma): the same stage again from the
-   deterministic incumbents without the bands (``FAST_MEMBER``), and ``choose_member`` keeps
-   the faster robust-feasible best whose exact 80 % lower bound on 512 samples of
-   ``SELECTION_STREAM`` is ≥ 0.95 (docs/robust.md "The portfolio").
+   The portfolio (``portfolio``, on for sample and sigma): the same stage twice more from the
+   deterministic incumbents without the bands, at the chance weight 100 (``FAST_MEMBER``) and
+   1000 (``FIRM_MEMBER``), and ``choose_member`` keeps the fastest robust-feasible best whose
+   exact 80 % lower bound on 512 samples of ``SELECTION_STREAM`` is ≥ 0.95 (docs/robust.md
+   "The portfolio").
 3. The validation of both final designs on 1024 fresh floors of ``VALIDATION_STREAM``
    (common to both designs): FOSM and Monte Carlo μ/σ of every output side by side and the
    share of floors that meet every constraint, with its exact 95 % interval.
@@ -39,7 +40,9 @@ from mjx_gait.robust.defaults import (
     DEFAULTS,
     ESTIMATORS,
     FAST_MEMBER,
+    FIRM_MEMBER,
     OPTIMIZER_STREAM,
+    PORTFOLIO,
     QUICK,
     ROBUST_ITERATIONS,
     ROBUST_STARTS,
@@ -86,7 +89,9 @@ __all__ = [
     "DEFAULTS",
     "ESTIMATORS",
     "FAST_MEMBER",
+    "FIRM_MEMBER",
     "OPTIMIZER_STREAM",
+    "PORTFOLIO",
     "QUICK",
     "N_INCUMBENTS",
     "ROBUST_ITERATIONS",

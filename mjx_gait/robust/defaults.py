@@ -19,6 +19,12 @@ ROBUST_STARTS = ("best", "incumbents")
 #: the portfolio's second robust stage (``robust.portfolio_members``): from the incumbents,
 #: the chance constraint alone (docs/robust.md "The portfolio")
 FAST_MEMBER = {"robust_start": "incumbents", "bands": "none"}
+#: the portfolio's third: FAST_MEMBER with ten times the default chance weight [mm per unit
+#: of probability], so that a proposal one floor short of the 32 (L 0.909 against 0.951: 42
+#: mm of penalty, not 4) no longer outscores the slower designs that hold on every floor
+FIRM_MEMBER = {"robust_start": "incumbents", "bands": "none", "chance_weight": 1000.0}
+#: the members that follow the first, in order (``robust.portfolio_members``)
+PORTFOLIO = (FAST_MEMBER, FIRM_MEMBER)
 
 DEFAULTS = {
     # deterministic stage: search.DEFAULTS' method (restarts, K = 16) for
@@ -30,10 +36,11 @@ DEFAULTS = {
     # set; measured in docs/robust.md "Where the robust stage starts": not the default)
     "robust_start": "best",
     # the portfolio (docs/robust.md "The portfolio"): the robust stage set by robust_start and
-    # bands, then FAST_MEMBER's, each from the same deterministic stage; the run keeps the
-    # fastest of their robust-feasible bests whose fraction on selection_samples samples of
-    # SELECTION_STREAM has an exact lower bound (at `confidence`) >= target.  None: on for
-    # the sample and sigma estimators, off for fosm (FAST_MEMBER has no bands, FOSM needs them)
+    # bands, then FAST_MEMBER's and FIRM_MEMBER's, each from the same deterministic stage; the
+    # run keeps the fastest of their robust-feasible bests whose fraction on selection_samples
+    # samples of SELECTION_STREAM has an exact lower bound (at `confidence`) >= target.  None:
+    # on for the sample and sigma estimators, off for fosm (the members after the first have
+    # no bands, and FOSM needs them)
     "portfolio": None,
     "selection_samples": 512,
     # the robust stage's estimator (docs/robust.md "Estimators"): "sample" (P floors per
@@ -223,7 +230,7 @@ def check_estimator(cfg: dict) -> None:
         raise ValueError("bands 'none' leaves FOSM no constraint (its constraints are the 3σ "
                          "bands): use --estimator sample or sigma")  # fmt: skip
     if cfg.get("portfolio") and cfg["estimator"] == "fosm":
-        raise ValueError("the portfolio's second stage has no bands, which FOSM needs: use "
+        raise ValueError("the portfolio's later stages have no bands, which FOSM needs: use "
                          "--no-portfolio with --estimator fosm")  # fmt: skip
     if cfg.get("portfolio") and not int(cfg.get("selection_samples", 0)) >= 1:
         raise ValueError(f"selection_samples must be >= 1, got {cfg['selection_samples']}")

@@ -122,9 +122,11 @@ def _f(v):
 
 
 def describe_member(member: dict) -> str:
-    """A portfolio member (``robust.portfolio_members``) in words, e.g. ``best, 3sigma bands``."""
+    """A portfolio member (``robust.portfolio_members``) in words, e.g. ``best, 3sigma bands,
+    w_c 100`` (records written before members carried their chance weight: without it)."""
     bands = "no bands" if member["bands"] == "none" else f"{member['bands']} bands"
-    return f"{member['robust_start']}, {bands}"
+    weight = f", w_c {member['chance_weight']:g}" if "chance_weight" in member else ""
+    return f"{member['robust_start']}, {bands}{weight}"
 
 
 def summary(doc: dict, walls: dict) -> str:

@@ -17,7 +17,7 @@ from mjx_gait import results as res
 from mjx_gait import search
 from mjx_gait.engine import Evaluator
 from mjx_gait.robust.defaults import (
-    FAST_MEMBER,
+    PORTFOLIO,
     ROBUST_STARTS,
     SELECTION_STREAM,
     error_model,
@@ -211,13 +211,20 @@ def describe_start(record: dict) -> str:
 
 
 def portfolio_members(cfg: dict) -> list[dict]:
-    """The robust stages a run makes (docs/robust.md "The portfolio"): the one set by
-    ``robust_start`` and ``bands``, then, with ``cfg["portfolio"]``, ``FAST_MEMBER``'s
-    (from the deterministic incumbents, the chance constraint alone) unless it is the same."""
-    first = {"robust_start": cfg.get("robust_start", "best"), "bands": cfg.get("bands", "3sigma")}
-    if not cfg.get("portfolio") or first == FAST_MEMBER:
-        return [first]
-    return [first, dict(FAST_MEMBER)]
+    """The robust stages a run makes (docs/robust.md "The portfolio"), each a dict of
+    ``robust_start``, ``bands`` and ``chance_weight`` [mm per unit of probability]: the one set
+    by the config, then, with ``cfg["portfolio"]``, those of ``PORTFOLIO`` (``FAST_MEMBER``:
+    from the deterministic incumbents, the chance constraint alone, at the config's chance
+    weight; ``FIRM_MEMBER``: the same at 1000), each unless an earlier member is the same."""
+    w = float(cfg.get("chance_weight", 100.0))
+    first = {"robust_start": cfg.get("robust_start", "best"),
+             "bands": cfg.get("bands", "3sigma"), "chance_weight": w}  # fmt: skip
+    members = [first]
+    for extra in PORTFOLIO if cfg.get("portfolio") else ():
+        member = {"chance_weight": w, **extra}
+        if member not in members:
+            members.append(member)
+    return members
 
 
 def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) -> dict:
