@@ -179,7 +179,8 @@ def parse_args(argv):
     p.add_argument(
         "--chance-weight", type=nonnegative_float, default=None,
         help="penalty of the chance constraint's shortfall [mm per unit of probability] "
-        f"(default {robust.DEFAULTS['chance_weight']:g})",
+        f"(default {robust.DEFAULTS['chance_weight']:g}; the portfolio's third robust stage "
+        f"keeps {robust.FIRM_MEMBER['chance_weight']:g})",
     )  # fmt: skip
     p.add_argument(
         "--held-out-scale", type=nonnegative_float, default=None,
