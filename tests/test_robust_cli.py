@@ -50,7 +50,7 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
         ("best", "3sigma", 100.0), ("incumbents", "none", 100.0),
         ("incumbents", "none", 1000.0)]  # fmt: skip
     assert port["selection_samples"] == 16 and len(port["others"]) == 2
-    runs = [o for o in port["others"]]
+    runs = list(port["others"])
     runs.insert(port["chosen"], r)
     assert [x["chance_weight"] for x in runs] == [100.0, 100.0, 1000.0]
     assert [x["bands"] for x in runs] == ["3sigma", "none", "none"]

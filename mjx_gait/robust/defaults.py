@@ -20,8 +20,8 @@ ROBUST_STARTS = ("best", "incumbents")
 #: the chance constraint alone (docs/robust.md "The portfolio")
 FAST_MEMBER = {"robust_start": "incumbents", "bands": "none"}
 #: the portfolio's third: FAST_MEMBER with ten times the default chance weight [mm per unit
-#: of probability], so that a proposal one floor short of the 32 (L 0.909 against 0.951: 42
-#: mm of penalty, not 4) no longer outscores the slower designs that hold on every floor
+#: of probability], so that a proposal one floor short of the 32 (L 0.909 against the target 0.95:
+#: 41 mm of penalty, not 4) no longer outscores the slower designs that hold on every floor
 FIRM_MEMBER = {"robust_start": "incumbents", "bands": "none", "chance_weight": 1000.0}
 #: the members that follow the first, in order (``robust.portfolio_members``)
 PORTFOLIO = (FAST_MEMBER, FIRM_MEMBER)

@@ -17,6 +17,7 @@ from mjx_gait import results as res
 from mjx_gait import search
 from mjx_gait.engine import Evaluator
 from mjx_gait.robust.defaults import (
+    DEFAULTS,
     PORTFOLIO,
     ROBUST_STARTS,
     SELECTION_STREAM,
@@ -216,7 +217,7 @@ def portfolio_members(cfg: dict) -> list[dict]:
     by the config, then, with ``cfg["portfolio"]``, those of ``PORTFOLIO`` (``FAST_MEMBER``:
     from the deterministic incumbents, the chance constraint alone, at the config's chance
     weight; ``FIRM_MEMBER``: the same at 1000), each unless an earlier member is the same."""
-    w = float(cfg.get("chance_weight", 100.0))
+    w = float(cfg.get("chance_weight", DEFAULTS["chance_weight"]))
     first = {"robust_start": cfg.get("robust_start", "best"),
              "bands": cfg.get("bands", "3sigma"), "chance_weight": w}  # fmt: skip
     members = [first]
