@@ -218,8 +218,8 @@ def portfolio_members(cfg: dict) -> list[dict]:
     from the deterministic incumbents, the chance constraint alone, at the config's chance
     weight; ``FIRM_MEMBER``: the same at 1000), each unless an earlier member is the same."""
     w = float(cfg.get("chance_weight", DEFAULTS["chance_weight"]))
-    first = {"robust_start": cfg.get("robust_start", "best"),
-             "bands": cfg.get("bands", "3sigma"), "chance_weight": w}  # fmt: skip
+    first = {"robust_start": cfg.get("robust_start", DEFAULTS["robust_start"]),
+             "bands": cfg.get("bands", DEFAULTS["bands"]), "chance_weight": w}  # fmt: skip
     members = [first]
     for extra in PORTFOLIO if cfg.get("portfolio") else ():
         member = {"chance_weight": w, **extra}
