@@ -279,8 +279,9 @@ def tolerance(
     confidence: float | None = None,
     level: float = 0.95,
 ) -> list[Tolerance]:
-    """Per group (``groups``: factor or column names, ``"factor"`` (the default: every varying
-    factor) or ``"column"`` (every varying column: which servo to trim)), the largest σ scale
+    """Per group (``groups``: factor or column names or ``ALL`` (every varying column at once:
+    the whole model × s), ``"factor"`` (the default: every varying factor) or ``"column"``
+    (every varying column: which servo to trim)), the largest σ scale
     s ∈ [0, s_max] at which ``f`` (X (N, D) → feasible (N,), 0/1) holds on ≥ ``target`` of
     ``n`` common samples (``model.unit_sample(n, seed)``, the group's deviations × s, the
     other groups × 1 (``others="nominal"``) or × 0 (``"zero"``)).
@@ -359,15 +360,24 @@ def tolerance(
         k = tried[g][scale]
         lo_i, hi_i = exact_interval(k, n, level)
         cols = targets[g]
+        unit = units[cols[0]] if len({units[c] for c in cols}) == 1 else MIXED_UNITS
         out.append(Tolerance(g, scale, tuple(float(x) for x in scale * std[cols]),
-                             units[cols[0]], k, n, (float(lo_i), float(hi_i)),
+                             unit, k, n, (float(lo_i), float(hi_i)),
                              (lo, hi), status, monotone))  # fmt: skip
     return out
 
 
+#: The unit of a tolerance group whose columns have several (``ALL``): its answer is the scale.
+MIXED_UNITS = "mixed"
+#: The tolerance group that scales every varying column of the model at once: "how far must
+#: the whole robot be trimmed" (the model × s), beside each factor alone.
+ALL = "all"
+
+
 def _tolerance_groups(model: ErrorModel, groups) -> dict[str, np.ndarray]:
     """Group name → the column indices it scales: ``None`` (every varying factor),
-    ``"factor"``, ``"column"`` (every varying column), or a list of factor and column names."""
+    ``"factor"``, ``"column"`` (every varying column), or a list of factor and column names
+    and ``ALL`` (every varying column together)."""
     std = model.std
     by_factor = {g: np.arange(model.D)[sl] for g, sl in model.slices().items()}
     by_column = {c: np.array([i]) for i, c in enumerate(model.columns)}
@@ -379,6 +389,9 @@ def _tolerance_groups(model: ErrorModel, groups) -> dict[str, np.ndarray]:
         groups = [groups]
     out = {}
     for g in groups:
+        if g == ALL and g not in by_factor:
+            out[g] = np.flatnonzero(std > 0)
+            continue
         if g not in by_factor and g not in by_column:
             raise ValueError(f"no factor or column {g!r} in error model {model.name!r}; "
                              f"factors: {', '.join(model.factor_names)}")  # fmt: skip
@@ -462,7 +475,7 @@ def analyse(
     evaluate, design, model: ErrorModel, *, sobol_n: int = 128, morris_trajectories: int = 16,
     tolerance_n: int = 256, target: float = 0.95, others: str = "zero", s_max: float = 4.0,
     points: int = 5, rounds: int = 2, check_n: int = 256, collapse_n: int = 256, seed: int = 0,
-    parts=PARTS, echo=None,
+    parts=PARTS, echo=None, joint: bool = True,
 ) -> dict:  # fmt: skip
     """For ``design`` under ``model``, the ``parts`` (default all of ``PARTS``):
 
@@ -473,7 +486,8 @@ def analyse(
     - ``tolerance``: per factor, the largest σ scale at which the design stays ≥ ``target``
       feasible on ``tolerance_n`` common samples (``tolerance``; ``others`` "zero": that factor
       alone), and for each tolerance found, a direct Monte Carlo check on ``check_n`` fresh
-      independent samples at that σ (``ErrorModel.random``; 0: none).
+      independent samples at that σ (``ErrorModel.random``; 0: none).  ``joint`` (where two
+      or more factors vary) adds the group ``ALL``: the whole model × s, every error at once.
 
     Returns a JSON-ready dict (keys ``error_model``, ``rollouts`` and one per part; the
     tolerance's checks under ``checks``).  ``echo``: called with a line as each part starts."""
@@ -500,10 +514,12 @@ def analyse(
             outputs=OUTPUT_COLUMNS,
         ).to_dict()  # fmt: skip
     if "tolerance" in parts:
-        echo(f"tolerance: up to {rounds} rounds of {g} factors x {points} scales x "
+        groups = list(model.varying()) + ([ALL] if joint and g > 1 else [])
+        echo(f"tolerance: up to {rounds} rounds of {len(groups)} groups x {points} scales x "
              f"{tolerance_n} samples")  # fmt: skip
-        tol = tolerance(lambda X: f(X)[:, 3], model, target=target, n=tolerance_n, seed=seed,
-                        others=others, s_max=s_max, points=points, rounds=rounds)  # fmt: skip
+        tol = tolerance(lambda X: f(X)[:, 3], model, groups=groups, target=target,
+                        n=tolerance_n, seed=seed, others=others, s_max=s_max, points=points,
+                        rounds=rounds)  # fmt: skip
         doc["tolerance"] = {"target": target, "others": others, "n": tolerance_n,
                             "groups": [t.to_dict() for t in tol]}  # fmt: skip
         doc["checks"] = _checks(f, model, tol, others, check_n, seed, echo)
@@ -517,12 +533,12 @@ def _checks(f, model, tol, others: str, n: int, seed: int, echo) -> list:
     if not n:
         return []
     echo(f"checks: {n} fresh samples at each tolerance found")
-    base = 1.0 if others == "nominal" else 0.0
     out = []
     for j, t in enumerate(tol):
         if t.status != "ok":
             continue
-        scale = {g: (t.scale if g == t.group else base) for g in model.factor_names}
+        scale = np.full(model.D, 1.0 if others == "nominal" else 0.0)
+        scale[_tolerance_groups(model, [t.group])[t.group]] = t.scale
         row = _fraction(f, model.random(n, seed=1_000_003 + 7919 * seed + j, scale=scale))
         out.append({"group": t.group, "scale": t.scale, **row,
                     "tolerance_interval_95": list(t.interval),
@@ -531,6 +547,8 @@ def _checks(f, model, tol, others: str, n: int, seed: int, echo) -> list:
 
 
 def _sigma_text(t: dict) -> str:
+    if t["unit"] == MIXED_UNITS:
+        return f"model x {t['scale']:.3g}"
     sig = sorted(set(round(v, 4) for v in t["sigma"]))
     text = f"{sig[0]:g}" if len(sig) == 1 else f"{sig[0]:g}..{sig[-1]:g}"
     return f"{text} {t['unit']}"
@@ -545,8 +563,9 @@ def tolerance_csv(doc: dict) -> str:
              "check_k,check_n,check_fraction,check_agrees"]  # fmt: skip
     for t in doc["tolerance"]["groups"]:
         c = checks.get(t["group"], {})
-        sig = max(t["sigma"]) if t["sigma"] else 0.0
-        row = [t["group"], t["status"], round(t["scale"], 4), round(sig, 5), t["unit"], t["k"],
+        # one σ per row: the largest of the group's; none for a group of mixed units
+        sig = "" if t["unit"] == MIXED_UNITS else round(max(t["sigma"], default=0.0), 5)
+        row = [t["group"], t["status"], round(t["scale"], 4), sig, t["unit"], t["k"],
                t["n"], round(t["fraction"], 4), round(t["interval"][0], 4),
                round(t["interval"][1], 4), c.get("k", ""), c.get("n", ""),
                "" if not c else round(c["fraction"], 4), "" if not c else c["agrees"]]  # fmt: skip

@@ -142,6 +142,27 @@ def test_tolerance_matches_the_analytic_answer():
     assert lower[0].scale < x.scale
 
 
+def test_tolerance_of_every_error_at_once_matches_the_analytic_answer():
+    # x ~ N(0, s²), y ~ N(0, (0.8 s)²), independent: P(both within 1) is the product
+    from scipy.optimize import brentq
+
+    def p(s):
+        return (2 * norm.cdf(1 / s) - 1) * (2 * norm.cdf(1 / (0.8 * s)) - 1)
+
+    s_all = brentq(lambda s: p(s) - 0.95, 0.1, 2.0)  # 0.487
+    model = _model(("x", {"mean": 0.0, "sigma": 1.0}, 1), ("y", {"mean": 0.0, "sigma": 0.8}, 1))
+    x, y, both = gsa.tolerance(_both_within_one, model, groups=["x", "y", gsa.ALL], n=4096,
+                               rounds=4, others="zero")  # fmt: skip
+    assert both.group == "all" and both.status == "ok" and both.unit == "1"  # one unit here
+    assert both.scale == pytest.approx(s_all, abs=3e-3)
+    assert both.sigma == pytest.approx((s_all, 0.8 * s_all), abs=3e-3)
+    assert x.scale == pytest.approx(1 / 1.96, abs=3e-3)  # each alone: 0.510 and 0.638
+    assert both.scale < min(x.scale, y.scale) - 0.015  # every error at once: a tighter trim
+    # "all" scales only the varying columns, whatever the other groups are held at
+    (again,) = gsa.tolerance(_both_within_one, model, groups=[gsa.ALL], n=4096, rounds=4)
+    assert again == both
+
+
 def test_tolerance_reports_the_edges():
     model = _tol_model()
     always = gsa.tolerance(lambda X: np.ones(len(X), bool), model, n=64, s_max=2.0)
@@ -273,11 +294,16 @@ def test_analyse_finds_the_one_error_that_matters_and_its_tolerance():
     # the answer 1.020, to the grid of the second round (bracket (1, 2) / 6)
     assert 1.020 - 1 / 6 - 1e-9 <= tol["offset"]["scale"] <= 1.020 + 0.02
     assert tol["offset"]["sigma"][2] == pytest.approx(0.5 * tol["offset"]["scale"])
-    assert all(t["status"] == "beyond_max" for g, t in tol.items() if g != "offset")
-    (check,) = doc["checks"]
-    assert check["group"] == "offset" and check["agrees"]
-    lo, hi = check["interval_95"]
-    assert lo <= 2 * norm.cdf(2 / check["scale"]) - 1 <= hi  # the true P at that scale
+    assert all(t["status"] == "beyond_max" for g, t in tol.items() if g not in ("offset", "all"))
+    # the whole model x s: only the offset matters, so the same answer on the same samples
+    assert list(tol)[-1] == "all" and tol["all"]["unit"] == "mixed"
+    assert tol["all"]["scale"] == tol["offset"]["scale"] and tol["all"]["k"] == tol["offset"]["k"]
+    assert len(tol["all"]["sigma"]) == hobby.D
+    assert [c["group"] for c in doc["checks"]] == ["offset", "all"]
+    for check in doc["checks"]:  # each on its own fresh samples, at its own scale
+        assert check["agrees"]
+        lo, hi = check["interval_95"]
+        assert lo <= 2 * norm.cdf(2 / check["scale"]) - 1 <= hi  # the true P at that scale
     rows = doc["collapse"]["rows"]  # 256 fresh samples each
     assert list(rows) == ["all", "floor only", "offset only", "stiffness only", "torque only",
                           "torso_mass only", "latency only"]  # fmt: skip
@@ -286,4 +312,6 @@ def test_analyse_finds_the_one_error_that_matters_and_its_tolerance():
         assert rows[name]["interval_95"][0] <= p_true <= rows[name]["interval_95"][1]
     assert all(rows[n]["fraction"] == 1.0 for n in rows if n not in ("all", "offset only"))
     # the report and the CSV carry the same table
-    assert "offset" in gsa.format_report(doc) and gsa.tolerance_csv(doc).count("\n") == 8
+    report = gsa.format_report(doc)
+    assert "offset" in report and f"model x {tol['all']['scale']:.3g}" in report
+    assert gsa.tolerance_csv(doc).count("\n") == 9  # header, 7 factors, all

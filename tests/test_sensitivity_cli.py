@@ -39,7 +39,8 @@ def test_a_tiny_run_writes_the_indices_the_tolerances_and_the_figure(tmp_path):
     assert doc["sobol"]["n_evaluations"] == 2 * (7 + 2)
     assert len(doc["morris"]["names"]) == 34 and doc["morris"]["n_evaluations"] == 2 * 35
     rows = list(csv.DictReader((tmp_path / "tolerance.csv").open()))
-    assert [r["factor"] for r in rows] == doc["sobol"]["names"]
+    assert [r["factor"] for r in rows] == doc["sobol"]["names"] + ["all"]  # + every error at once
+    assert rows[-1]["unit"] == "mixed" and rows[-1]["sigma"] == ""
     assert all(r["status"] in ("ok", "beyond_max", "fails_at_zero") for r in rows)
     assert (tmp_path / "sensitivity.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Tolerance: largest sigma" in proc.stdout
