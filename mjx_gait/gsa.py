@@ -290,8 +290,9 @@ def tolerance(
     tries ``points`` evenly spaced scales inside the bracket (last held, first failed), so
     ``rounds`` = 3 narrows a doubling bracket to 1/81 of it.  The answer is the largest scale
     below the first failure.  One call of ``f`` per round, every group's rows together
-    (groups × points × n rows).  ``confidence``: hold on the exact lower bound at that
-    confidence instead of the fraction."""
+    (groups × points × n rows, a set of scales shared by several groups once).
+    ``confidence``: hold on the exact lower bound at that confidence instead of the
+    fraction."""
     from mjx_gait.uncertainty import exact_interval, exact_lower
 
     if not isinstance(model, ErrorModel):
@@ -320,7 +321,12 @@ def tolerance(
         return v
 
     def run(trials):  # trials: [(group, scale)], one call of f
-        X = np.concatenate([model.from_unit(U, scale_of(g, s)) for g, s in trials])
+        # trials with the same scales on every column (s = 0 of each group with the others at
+        # zero) are run once
+        vecs = [scale_of(g, s) for g, s in trials]
+        keys = [v.tobytes() for v in vecs]
+        unique = dict(zip(keys, vecs, strict=True))  # first appearance order
+        X = np.concatenate([model.from_unit(U, v) for v in unique.values()])
         y = np.asarray(f(X), float)
         if y.ndim == 2 and y.shape[1] == 1:
             y = y[:, 0]
@@ -329,7 +335,9 @@ def tolerance(
                              f"{len(X)}, got {y.shape}")  # fmt: skip
         if not np.all((y == 0) | (y == 1)):
             raise ValueError("f must return feasibility as 0/1 (or booleans)")
-        return [int(k) for k in y.reshape(len(trials), n).sum(axis=1)]
+        counts = dict(zip(unique, (int(k) for k in y.reshape(len(unique), n).sum(axis=1)),
+                          strict=True))  # fmt: skip
+        return [counts[key] for key in keys]
 
     tried = {g: {} for g in groups}  # group -> {scale: k}
     first = [0.0] + [s_max * 2.0 ** -(points - 2 - i) for i in range(points - 1)]

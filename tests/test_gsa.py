@@ -121,7 +121,8 @@ def test_tolerance_matches_the_analytic_answer():
         return _both_within_one(X)
 
     zero = gsa.tolerance(f, model, n=4096, rounds=4, others="zero")
-    assert len(calls) == 4 and calls[0] == 2 * 8 * 4096  # one call a round, both groups
+    # one call a round, both groups; s = 0 of both (every column at zero) is one set of rows
+    assert len(calls) == 4 and calls[0] == (2 * 8 - 1) * 4096
     x, y = zero
     assert x.group == "x" and x.status == "ok" and x.monotone
     assert x.scale == pytest.approx(1 / 1.96, abs=3e-3)

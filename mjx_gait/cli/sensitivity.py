@@ -16,8 +16,9 @@ R_d and feasibility per factor (SALib, Saltelli sampling), a Morris screen per c
 servo), and the tolerance per factor: the largest σ (as a scale of the model's own) at which
 the design stays feasible on ≥ --target of --tolerance-samples common samples, the other
 factors at zero (``--others zero``, the default: each factor alone, which a robot with several
-untrimmed errors must meet for each) or at their own spread (``nominal``); each tolerance found
-is checked by a direct Monte Carlo on --check-samples fresh samples at that σ.  Writes
+untrimmed errors must meet for each) or at their own spread (``nominal``), and the same for
+every error at once (the row ``all``: the whole model × s); each tolerance found is checked
+by a direct Monte Carlo on --check-samples fresh samples at that σ.  Writes
 ``DIR/sensitivity.json``, ``DIR/tolerance.csv`` and ``DIR/sensitivity.png`` (the indices as
 bars), each atomically.  ``--engine c`` (the default: values only, 2-3x faster than MJX on a
 CPU) or ``jax``.
