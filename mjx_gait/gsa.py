@@ -241,7 +241,9 @@ class Tolerance:
     ``k`` of ``n`` feasible there, ``interval`` its exact (Clopper–Pearson) interval;
     ``bracket`` (last scale that held, first that failed; None past ``s_max``); ``status``:
     ``ok``, ``beyond_max`` (held up to ``s_max``) or ``fails_at_zero`` (the other groups alone
-    break it); ``monotone``: False if a larger scale tried held again."""
+    break it); ``monotone``: False if a larger scale tried held again.  Scale 0 with status
+    ``ok`` held at s = 0 only: the answer is below ``bracket[1]``, the smallest scale tried
+    (the report prints "< σ" there)."""
 
     group: str
     scale: float
@@ -253,6 +255,7 @@ class Tolerance:
     bracket: tuple
     status: str
     monotone: bool
+    model_sigma: tuple = ()  #: the group's σ at scale 1 (the model's own), per column
 
     @property
     def fraction(self) -> float:
@@ -262,7 +265,8 @@ class Tolerance:
         return {"group": self.group, "scale": self.scale, "sigma": list(self.sigma),
                 "unit": self.unit, "k": self.k, "n": self.n, "fraction": self.fraction,
                 "interval": list(self.interval), "bracket": list(self.bracket),
-                "status": self.status, "monotone": self.monotone}  # fmt: skip
+                "status": self.status, "monotone": self.monotone,
+                "model_sigma": list(self.model_sigma)}  # fmt: skip
 
 
 def tolerance(
@@ -371,7 +375,8 @@ def tolerance(
         unit = units[cols[0]] if len({units[c] for c in cols}) == 1 else MIXED_UNITS
         out.append(Tolerance(g, scale, tuple(float(x) for x in scale * std[cols]),
                              unit, k, n, (float(lo_i), float(hi_i)),
-                             (lo, hi), status, monotone))  # fmt: skip
+                             (lo, hi), status, monotone,
+                             tuple(float(x) for x in std[cols])))  # fmt: skip
     return out
 
 
@@ -555,8 +560,12 @@ def _checks(f, model, tol, others: str, n: int, seed: int, echo) -> list:
 
 
 def _sigma_text(t: dict) -> str:
+    # held at s = 0 only: the answer is below the smallest scale tried, not zero
+    below = t["scale"] == 0 and t["status"] == "ok" and t["bracket"][1] is not None
     if t["unit"] == MIXED_UNITS:
-        return f"model x {t['scale']:.3g}"
+        return f"model x {'< ' if below else ''}{t['bracket'][1] if below else t['scale']:.3g}"
+    if below and t.get("model_sigma"):
+        return f"< {max(t['model_sigma']) * t['bracket'][1]:.3g} {t['unit']}"
     sig = sorted(set(round(v, 4) for v in t["sigma"]))
     text = f"{sig[0]:g}" if len(sig) == 1 else f"{sig[0]:g}..{sig[-1]:g}"
     return f"{text} {t['unit']}"

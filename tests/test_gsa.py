@@ -164,6 +164,16 @@ def test_tolerance_of_every_error_at_once_matches_the_analytic_answer():
     assert again == both
 
 
+def test_a_tolerance_below_the_grid_is_reported_as_a_bound():
+    # |x| <= 0.01 with x ~ N(0, s²) needs s <= 0.0051, below the search's smallest step
+    model = _tol_model()
+    (t,) = gsa.tolerance(lambda X: np.abs(X[:, 0]) <= 0.01, model, groups=["x"], n=256,
+                         rounds=2, points=5, others="zero")  # fmt: skip
+    assert t.status == "ok" and t.scale == 0.0 and 0 < t.bracket[1] <= 0.1
+    doc = {"tolerance": {"target": 0.95, "n": 256, "others": "zero", "groups": [t.to_dict()]}}
+    assert f"< {t.bracket[1]:.3g} 1" in gsa.format_report(doc)  # x's σ is 1: a bound, not 0
+
+
 def test_tolerance_reports_the_edges():
     model = _tol_model()
     always = gsa.tolerance(lambda X: np.ones(len(X), bool), model, n=64, s_max=2.0)
