@@ -124,24 +124,28 @@ def main(argv=None) -> int:
 
 
 def _figure(out, designs, name, path):
+    import matplotlib
     from matplotlib.figure import Figure
 
     from mjx_gait import plots
 
-    fig = Figure(figsize=(6.0, 4.2), layout="constrained")
+    fig = Figure(figsize=(7.5, 4.6), layout="constrained")
     ax = fig.subplots()
-    for label, d in designs.items():
+    colors = matplotlib.colormaps["tab20"].colors  # one colour a design, up to 20
+    for i, (label, d) in enumerate(designs.items()):
         h = out[label]["hobby"]
         lo, hi = h["interval_95"]
         fr = h["feasible_fraction"]
-        ax.errorbar([fr], [h["mean_y_d"]], xerr=[[fr - lo], [hi - fr]], fmt="o", capsize=3,
+        # squares: designs given by --design (no target); circles: the robust runs
+        ax.errorbar([fr], [h["mean_y_d"]], xerr=[[fr - lo], [hi - fr]],
+                    fmt="o" if d["target"] else "s", capsize=3, color=colors[i % len(colors)],
                     label=f"{label} (target {d['target']})" if d["target"] else label)  # fmt: skip
     ax.axvline(0.9, color="0.6", ls=":", lw=1)
     ax.axhline(100.0, color="0.6", ls=":", lw=1)
     ax.set_xlabel(f"feasible fraction on fresh {name} samples (exact 95 % interval)")
     ax.set_ylabel("mean Y_d [mm]")
     ax.set_xlim(0, 1)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     ax.set_title(f"Y_d versus reliability under {name}")
     plots.save_figure(fig, path)
 
