@@ -541,14 +541,14 @@ def analyse(
 
 
 def _checks(f, model, tol, others: str, n: int, seed: int, echo) -> list:
-    """A direct Monte Carlo on ``n`` fresh samples at each tolerance found: it "agrees" when
-    its fraction lies in the tolerance's exact 95 % interval."""
+    """A direct Monte Carlo on ``n`` fresh samples at each tolerance found above s = 0: it
+    "agrees" when its fraction lies in the tolerance's exact 95 % interval."""
     if not n:
         return []
     echo(f"checks: {n} fresh samples at each tolerance found")
     out = []
     for j, t in enumerate(tol):
-        if t.status != "ok":
+        if t.status != "ok" or t.scale == 0:  # nothing to check where only s = 0 held
             continue
         scale = np.full(model.D, 1.0 if others == "nominal" else 0.0)
         scale[_tolerance_groups(model, [t.group])[t.group]] = t.scale

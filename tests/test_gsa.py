@@ -173,6 +173,11 @@ def test_a_tolerance_below_the_grid_is_reported_as_a_bound():
     doc = {"tolerance": {"target": 0.95, "n": 256, "others": "zero", "groups": [t.to_dict()]}}
     assert f"< {t.bracket[1]:.3g} 1" in gsa.format_report(doc)  # x's σ is 1: a bound, not 0
 
+    def never(X):
+        raise AssertionError("a check at s = 0 would check nothing")
+
+    assert gsa._checks(never, model, [t], "zero", 64, 0, lambda text: None) == []
+
 
 def test_tolerance_reports_the_edges():
     model = _tol_model()
