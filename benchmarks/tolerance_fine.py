@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     doc = {"design": source, "error_model": model.name,
            "tolerance": {"target": args.target, "others": "zero", "n": 256,
                          "rounds": args.rounds, "groups": [t.to_dict() for t in tol]},
-           "checks": gsa._checks(f, model, tol, "zero", 256, 0, print)}  # fmt: skip
+           "checks": gsa.tolerance_checks(f, model, tol, "zero", 256, 0, print)}  # fmt: skip
     doc["rollouts"] = int(sum(f.calls))
     doc["wall_s"] = round(time.perf_counter() - t0, 1)
     res.write_json_atomic(args.out, doc)

@@ -255,7 +255,7 @@ class Tolerance:
     bracket: tuple
     status: str
     monotone: bool
-    model_sigma: tuple = ()  #: the group's σ at scale 1 (the model's own), per column
+    model_sigma: tuple  #: the group's σ at scale 1 (the model's own), per column
 
     @property
     def fraction(self) -> float:
@@ -488,7 +488,7 @@ def analyse(
     evaluate, design, model: ErrorModel, *, sobol_n: int = 128, morris_trajectories: int = 16,
     tolerance_n: int = 256, target: float = 0.95, others: str = "zero", s_max: float = 4.0,
     points: int = 5, rounds: int = 2, check_n: int = 256, collapse_n: int = 256, seed: int = 0,
-    parts=PARTS, echo=None, joint: bool = True,
+    parts=PARTS, echo=None,
 ) -> dict:  # fmt: skip
     """For ``design`` under ``model``, the ``parts`` (default all of ``PARTS``):
 
@@ -499,8 +499,8 @@ def analyse(
     - ``tolerance``: per factor, the largest σ scale at which the design stays ≥ ``target``
       feasible on ``tolerance_n`` common samples (``tolerance``; ``others`` "zero": that factor
       alone), and for each tolerance found, a direct Monte Carlo check on ``check_n`` fresh
-      independent samples at that σ (``ErrorModel.random``; 0: none).  ``joint`` (where two
-      or more factors vary) adds the group ``ALL``: the whole model × s, every error at once.
+      independent samples at that σ (``ErrorModel.random``; 0: none).  Where two or more
+      factors vary, the group ``ALL`` follows them: the whole model × s, every error at once.
 
     Returns a JSON-ready dict (keys ``error_model``, ``rollouts`` and one per part; the
     tolerance's checks under ``checks``).  ``echo``: called with a line as each part starts."""
@@ -527,7 +527,7 @@ def analyse(
             outputs=OUTPUT_COLUMNS,
         ).to_dict()  # fmt: skip
     if "tolerance" in parts:
-        groups = list(model.varying()) + ([ALL] if joint and g > 1 else [])
+        groups = list(model.varying()) + ([ALL] if g > 1 else [])
         echo(f"tolerance: up to {rounds} rounds of {len(groups)} groups x {points} scales x "
              f"{tolerance_n} samples")  # fmt: skip
         tol = tolerance(lambda X: f(X)[:, 3], model, groups=groups, target=target,
@@ -535,16 +535,19 @@ def analyse(
                         rounds=rounds)  # fmt: skip
         doc["tolerance"] = {"target": target, "others": others, "n": tolerance_n,
                             "groups": [t.to_dict() for t in tol]}  # fmt: skip
-        doc["checks"] = _checks(f, model, tol, others, check_n, seed, echo)
+        doc["checks"] = tolerance_checks(f, model, tol, others, check_n, seed, echo)
     doc["rollouts"] = int(sum(f.calls))
     return doc
 
 
-def _checks(f, model, tol, others: str, n: int, seed: int, echo) -> list:
-    """A direct Monte Carlo on ``n`` fresh samples at each tolerance found above s = 0: it
-    "agrees" when its fraction lies in the tolerance's exact 95 % interval."""
+def tolerance_checks(f, model, tol, others: str, n: int, seed: int = 0, echo=None) -> list:
+    """A direct Monte Carlo on ``n`` fresh samples (``ErrorModel.random``) at each tolerance
+    of ``tol`` found above s = 0, the other groups as in the search (``others``), with ``f``
+    the outputs of ``design_outputs``: it "agrees" when its fraction lies in the tolerance's
+    exact 95 % interval."""
     if not n:
         return []
+    echo = echo or (lambda text: None)
     echo(f"checks: {n} fresh samples at each tolerance found")
     out = []
     for j, t in enumerate(tol):
@@ -560,12 +563,15 @@ def _checks(f, model, tol, others: str, n: int, seed: int, echo) -> list:
 
 
 def _sigma_text(t: dict) -> str:
-    # held at s = 0 only: the answer is below the smallest scale tried, not zero
-    below = t["scale"] == 0 and t["status"] == "ok" and t["bracket"][1] is not None
+    if t["scale"] == 0 and t["status"] == "ok" and t["bracket"][1] is not None:
+        # held at s = 0 only: the answer is below the smallest scale tried, not zero
+        bound = t["bracket"][1]
+        if t["unit"] == MIXED_UNITS:
+            return f"model x < {bound:.3g}"
+        if t.get("model_sigma"):  # documents written before 5cbd57f lack it
+            return f"< {max(t['model_sigma']) * bound:.3g} {t['unit']}"
     if t["unit"] == MIXED_UNITS:
-        return f"model x {'< ' if below else ''}{t['bracket'][1] if below else t['scale']:.3g}"
-    if below and t.get("model_sigma"):
-        return f"< {max(t['model_sigma']) * t['bracket'][1]:.3g} {t['unit']}"
+        return f"model x {t['scale']:.3g}"
     sig = sorted(set(round(v, 4) for v in t["sigma"]))
     text = f"{sig[0]:g}" if len(sig) == 1 else f"{sig[0]:g}..{sig[-1]:g}"
     return f"{text} {t['unit']}"

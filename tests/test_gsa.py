@@ -176,7 +176,7 @@ def test_a_tolerance_below_the_grid_is_reported_as_a_bound():
     def never(X):
         raise AssertionError("a check at s = 0 would check nothing")
 
-    assert gsa._checks(never, model, [t], "zero", 64, 0, lambda text: None) == []
+    assert gsa.tolerance_checks(never, model, [t], "zero", 64) == []
 
 
 def test_tolerance_reports_the_edges():
