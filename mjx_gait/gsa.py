@@ -534,6 +534,7 @@ def analyse(
                         n=tolerance_n, seed=seed, others=others, s_max=s_max, points=points,
                         rounds=rounds)  # fmt: skip
         doc["tolerance"] = {"target": target, "others": others, "n": tolerance_n,
+                            "rounds": rounds, "points": points,
                             "groups": [t.to_dict() for t in tol]}  # fmt: skip
         doc["checks"] = tolerance_checks(f, model, tol, others, check_n, seed, echo)
     doc["rollouts"] = int(sum(f.calls))
@@ -578,17 +579,22 @@ def _sigma_text(t: dict) -> str:
 
 
 def tolerance_csv(doc: dict) -> str:
-    """The tolerance table of an ``analyse`` document as CSV (one row per factor)."""
+    """The tolerance table of an ``analyse`` document as CSV (one row per group): the scale
+    that held, the smallest that failed (``failed_scale``, the bracket's top), σ at the scale
+    that held, the counts and their exact 95 % interval, and the direct check."""
     checks = {c["group"]: c for c in doc.get("checks", [])}
     if "tolerance" not in doc:
         return ""
-    lines = ["factor,status,scale,sigma,unit,k,n,fraction,lower_95,upper_95,"
+    lines = ["factor,status,scale,failed_scale,sigma,unit,k,n,fraction,lower_95,upper_95,"
              "check_k,check_n,check_fraction,check_agrees"]  # fmt: skip
     for t in doc["tolerance"]["groups"]:
         c = checks.get(t["group"], {})
         # one σ per row: the largest of the group's; none for a group of mixed units
         sig = "" if t["unit"] == MIXED_UNITS else round(max(t["sigma"], default=0.0), 5)
-        row = [t["group"], t["status"], round(t["scale"], 4), sig, t["unit"], t["k"],
+        # the bracket's top: the smallest scale tried that failed (empty: none failed), so a
+        # tolerance that held only at s = 0 reads as "below failed_scale", not as σ 0
+        failed = "" if t["bracket"][1] is None else round(t["bracket"][1], 4)
+        row = [t["group"], t["status"], round(t["scale"], 4), failed, sig, t["unit"], t["k"],
                t["n"], round(t["fraction"], 4), round(t["interval"][0], 4),
                round(t["interval"][1], 4), c.get("k", ""), c.get("n", ""),
                "" if not c else round(c["fraction"], 4), "" if not c else c["agrees"]]  # fmt: skip

@@ -335,6 +335,46 @@ def test_a_sampled_search_flattens_the_v_and_meets_the_chance_constraint():
     assert o["feasible_lower"] >= 0.95 and o["floors"] == 64
 
 
+def test_a_speed_floor_is_a_constraint_on_the_mean_y_d():
+    """``min_y_d`` [mm]: the design that holds on every floor (Y_d 200 − 6.9² = 152.4 mm) is
+    robust-feasible at F = −μ_Yd under a floor of 150 mm; under 160 mm it is not, and pays
+    ``MIN_Y_D_WEIGHT`` per mm short.  The record carries the floor only where one is set;
+    a negative floor and a floor with FOSM are refused in one line."""
+    d = np.zeros((1, 4, 5))
+    d[0, 1, 0], d[0, 2, 0] = 6.9, 36.0
+    got = {}
+    for floor in (0.0, 150.0, 160.0):
+        f = robust.SampledObjective(FakeEvaluator(), cfg(screen=16, min_y_d=floor))
+        f.renew(0)
+        got[floor] = f(d)
+    y = 200 - 6.9**2
+    for floor in (0.0, 150.0):
+        assert got[floor].feasible[0] and got[floor].value[0] == pytest.approx(-y)
+    assert not got[160.0].feasible[0]
+    assert got[160.0].value[0] == pytest.approx(-y + robust.MIN_Y_D_WEIGHT * (160 - y))
+    assert got[160.0].outcome["feasible_lower"][0] == pytest.approx(0.2 ** (1 / 16))
+    assert "min_y_d" not in robust.estimator_record(cfg())
+    rec = robust.estimator_record(cfg(min_y_d=120.0))
+    assert rec["min_y_d"] == 120.0 and rec["min_y_d_weight"] == robust.MIN_Y_D_WEIGHT
+    with pytest.raises(ValueError, match="min_y_d must be >= 0 mm"):
+        cfg(min_y_d=-1.0)
+    with pytest.raises(ValueError, match="min_y_d applies to the sample and sigma"):
+        cfg(min_y_d=100.0, estimator="fosm", portfolio=False)
+
+
+def test_a_sampled_search_with_a_speed_floor_stays_above_it():
+    """The search that flattens the V trades Y_d for it (Y_d = 200 − design[1, 0]² mm); with
+    a floor of 185 mm every robust-feasible design it reports walks at least 185 mm, and its
+    best is faster than the best of the same search without the floor."""
+    c = cfg(robust_iterations=120, floors=64, screen=16, renew_every=25, target=0.8)
+    free = _run(c)
+    held = _run(dict(c, min_y_d=185.0))
+    assert free["best"]["feasible"] and free["best"]["outcome"]["y_d"] < 185.0
+    for row in held["history"]:
+        assert row["outcome"]["y_d"] >= 185.0 or not row["feasible"]
+    assert held["best"]["outcome"]["y_d"] >= 185.0 > free["best"]["outcome"]["y_d"]
+
+
 class FallsOn(_ValuesOnly):
     """An evaluator that falls (N_s = 10) exactly on the floors whose friction is in
     ``bad`` and walks feasibly (Y_d 150 mm, X_d = R_d = 0, Z_h 215 mm) on every other one;

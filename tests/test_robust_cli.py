@@ -148,6 +148,10 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
          "band_sigmas applies to the sample and sigma estimators"),
         (["--estimator", "fosm", "--portfolio"], "use --no-portfolio with --estimator fosm"),
         (["--selection-samples", "0"], "argument --selection-samples: must be"),
+        (["--min-y-d", "-5"], "argument --min-y-d: must be >= 0, got -5"),
+        (["--estimator", "fosm", "--no-portfolio", "--min-y-d", "100"],
+         "min_y_d applies to the sample and sigma estimators"),
+        (["--screen", "0"], "argument --screen: must be"),
     ],
 )
 def test_bad_estimator_options_get_one_line(tmp_path, args, message):
@@ -155,6 +159,25 @@ def test_bad_estimator_options_get_one_line(tmp_path, args, message):
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "x" / "results.json").exists()
+
+
+def test_the_speed_floor_and_the_screen_reach_the_config():
+    """``--min-y-d`` [mm] and ``--screen`` are config entries like the others: given, they
+    reach the run's config (and so its checkpoint and results.json); not given, the
+    defaults (no floor, a screen of 8) hold."""
+    from mjx_gait import robust
+    from mjx_gait.cli import given_options
+    from mjx_gait.cli import robust as cli
+
+    args = cli.parse_args(["--min-y-d", "100", "--screen", "32", "--out", "x"])
+    given = given_options(args, cli.ROBUST_OPTIONS)
+    assert given["min_y_d"] == 100.0 and given["screen"] == 32
+    cfg = robust.config(**given)
+    assert cfg["min_y_d"] == 100.0 and cfg["screen"] == 32
+    assert robust.estimator_record(cfg)["min_y_d"] == 100.0
+    plain = given_options(cli.parse_args(["--out", "x"]), cli.ROBUST_OPTIONS)
+    assert "min_y_d" not in plain and "screen" not in plain
+    assert robust.config(**plain)["min_y_d"] == 0.0 and robust.config(**plain)["screen"] == 8
 
 
 def _toy_rollout(design, u):

@@ -26,7 +26,7 @@ def test_a_tiny_run_writes_the_indices_the_tolerances_and_the_figure(tmp_path):
     proc = run_module(
         "mjx_gait.sensitivity", "--design", "mjx-ro0", "--sobol-samples", "2",
         "--morris-trajectories", "2", "--tolerance-samples", "2", "--check-samples", "2",
-        "--collapse-samples", "2",
+        "--collapse-samples", "2", "--tolerance-rounds", "3",
         "--out", str(tmp_path), figures=True,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
@@ -42,5 +42,10 @@ def test_a_tiny_run_writes_the_indices_the_tolerances_and_the_figure(tmp_path):
     assert [r["factor"] for r in rows] == doc["sobol"]["names"] + ["all"]  # + every error at once
     assert rows[-1]["unit"] == "mixed" and rows[-1]["sigma"] == ""
     assert all(r["status"] in ("ok", "beyond_max", "fails_at_zero") for r in rows)
+    assert doc["tolerance"]["rounds"] == 3 and doc["tolerance"]["points"] == 5
+    for r in rows:  # the bracket's top: empty only where no scale failed
+        assert (r["failed_scale"] == "") == (r["status"] == "beyond_max"), r
+        if r["status"] == "ok":
+            assert float(r["failed_scale"]) > float(r["scale"]), r
     assert (tmp_path / "sensitivity.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Tolerance: largest sigma" in proc.stdout

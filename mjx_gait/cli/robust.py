@@ -69,7 +69,7 @@ KIND = "robust"
 ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
-    "robust_start", "band_sigmas", "portfolio", "selection_samples",
+    "robust_start", "band_sigmas", "portfolio", "selection_samples", "min_y_d", "screen",
 )  # fmt: skip
 
 
@@ -118,6 +118,12 @@ def parse_args(argv):
     p.add_argument(
         "--floors", type=positive_int, default=None,
         help=f"P, floors per proposal of --estimator sample (default {robust.DEFAULTS['floors']})",
+    )  # fmt: skip
+    p.add_argument(
+        "--screen", type=positive_int, default=None,
+        help="of the --floors, the most extreme that a proposal runs first; it runs the rest "
+        "unless the failures there already miss --target (default "
+        f"{robust.DEFAULTS['screen']}; --screen equal to --floors: no screen)",
     )  # fmt: skip
     p.add_argument(
         "--target", type=probability, default=None,
@@ -181,6 +187,12 @@ def parse_args(argv):
         help="penalty of the chance constraint's shortfall [mm per unit of probability] "
         f"(default {robust.DEFAULTS['chance_weight']:g}; the portfolio's third robust stage "
         f"keeps {robust.FIRM_MEMBER['chance_weight']:g})",
+    )  # fmt: skip
+    p.add_argument(
+        "--min-y-d", type=nonnegative_float, default=None, metavar="MM",
+        help="a speed floor for the sample and sigma robust stages [mm]: robust-feasible also "
+        f"needs mean Y_d >= MM, and F adds {robust.MIN_Y_D_WEIGHT:g} per mm short "
+        "(default 0: none)",
     )  # fmt: skip
     p.add_argument(
         "--held-out-scale", type=nonnegative_float, default=None,

@@ -88,6 +88,13 @@ def parse_args(argv):
         help="common samples of the tolerance search",
     )
     p.add_argument(
+        "--tolerance-rounds",
+        type=positive_int,
+        default=2,
+        help="rounds of the tolerance search: the first tries 0, 0.5, 1, 2, 4 x sigma, each "
+        "later one five even steps inside the bracket (default 2; each round narrows it 6x)",
+    )
+    p.add_argument(
         "--target",
         type=probability,
         default=0.95,
@@ -155,7 +162,8 @@ def main(argv=None) -> int:
         doc = gsa.analyse(
             evaluate, design, model, sobol_n=args.sobol_samples,
             morris_trajectories=args.morris_trajectories, tolerance_n=args.tolerance_samples,
-            target=args.target, others=args.others, check_n=args.check_samples, seed=args.seed,
+            target=args.target, others=args.others, rounds=args.tolerance_rounds,
+            check_n=args.check_samples, seed=args.seed,
             collapse_n=args.collapse_samples, parts=args.parts,
             echo=None if args.no_progress else print,
         )  # fmt: skip

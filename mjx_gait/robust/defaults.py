@@ -55,6 +55,10 @@ DEFAULTS = {
     "confidence": 0.8,  # one-sided confidence of L, the exact (Clopper-Pearson) bound: with
     # P = 32 only 32/32 reaches 0.95 (L = 0.2^(1/32) = 0.951; 31/32 gives 0.909)
     "chance_weight": 100.0,  # [mm per unit of probability] penalty of a shortfall
+    # a speed floor [mm]: robust-feasible also needs μ_Yd >= min_y_d, and F adds
+    # MIN_Y_D_WEIGHT per mm short (0: none, the paper's objective); the search then buys
+    # reliability at or above this speed instead of trading the speed away
+    "min_y_d": 0.0,
     # the paper's 3σ bands (|μ_Xd| + 3σ_Xd ≤ 30 mm, |μ_Rd| + 3σ_Rd ≤ 5°, μ_Zh − 3σ_Zh ≥ 200 mm)
     # beside the chance constraint ("3sigma"), or the chance constraint alone ("none"; the
     # sampled estimators only: FOSM's constraints are the bands)
@@ -94,6 +98,9 @@ QUICK = {
     "confidence": 0.8,
     "selection_samples": 16,
 }
+#: the speed floor's penalty [objective units per mm of μ_Yd below ``min_y_d``]: one mm short
+#: costs as much as 0.1 of probability at the chance weight 1000, so the search stays above it
+MIN_Y_D_WEIGHT = 100.0
 #: robust iterations by estimator when none are given (the pipeline's 30-minute budget on
 #: the 2-core CPU for sample; the paper's 1200 for fosm; docs/robust.md)
 ROBUST_ITERATIONS = {"sample": 200, "sigma": 400, "fosm": 1200}
@@ -241,6 +248,11 @@ def check_estimator(cfg: dict) -> None:
                          "objective keeps the paper's 3σ bands")  # fmt: skip
     if not float(cfg["chance_weight"]) >= 0:
         raise ValueError(f"chance_weight must be >= 0, got {cfg['chance_weight']}")
+    if not float(cfg.get("min_y_d", 0.0)) >= 0:
+        raise ValueError(f"min_y_d must be >= 0 mm, got {cfg['min_y_d']}")
+    if float(cfg.get("min_y_d", 0.0)) > 0 and cfg["estimator"] == "fosm":
+        raise ValueError("min_y_d applies to the sample and sigma estimators; FOSM's "
+                         "objective is the paper's Eq. 36")  # fmt: skip
     if cfg["sigma_rule"] not in ("ut", "gh"):
         raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
     if cfg["estimator"] == "sample":

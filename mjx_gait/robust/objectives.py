@@ -9,7 +9,13 @@ from __future__ import annotations
 import numpy as np
 
 from mjx_gait import search
-from mjx_gait.robust.defaults import OPTIMIZER_STREAM, band_sigmas, error_model, floor_seed
+from mjx_gait.robust.defaults import (
+    MIN_Y_D_WEIGHT,
+    OPTIMIZER_STREAM,
+    band_sigmas,
+    error_model,
+    floor_seed,
+)
 
 
 def robust_objective(evaluate, mean, sigma, weights="default", gamma: float = 1.0):
@@ -66,7 +72,9 @@ class SampledObjective:
     μ_Zh − 3σ_Zh ≥ 200 mm), L the one-sided exact lower confidence bound of P(feasible)
     at ``confidence`` (``chance_lower``; falls and infeasible floors count) and w_c =
     ``chance_weight`` [mm per unit of probability].  A design is robust-feasible when
-    every g_j ≤ 0 and L ≥ target on all the floors of the set.
+    every g_j ≤ 0 and L ≥ target on all the floors of the set.  With a speed floor
+    ``min_y_d`` > 0 [mm], F adds ``MIN_Y_D_WEIGHT`` · max(0, min_y_d − μ_Yd) and
+    robust-feasible also needs μ_Yd ≥ min_y_d (docs/robust.md "A speed floor").
 
     ``estimator="sample"``: P = ``floors`` quasi-random samples of the run's error model
     (``ErrorModel.sample``; for ``paper``, the floors of ``qmc_floors``),
@@ -93,6 +101,7 @@ class SampledObjective:
         # the bands' margin k [standard deviations]: the paper's 3 unless the config says
         self.gamma, self.k = float(cfg["gamma"]), band_sigmas(cfg)
         self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
+        self.min_y_d = float(cfg.get("min_y_d", 0.0))  # [mm]; a config from before it: none
         self.confidence = float(cfg["confidence"])
         self.bands = cfg.get("bands", "3sigma") == "3sigma"
         self.seed, self.every = int(cfg["seed"]), int(cfg["renew_every"])
@@ -179,12 +188,15 @@ class SampledObjective:
             gs = (c.g1, c.g2, c.g3) if self.bands else ()  # bands "none": the chance alone
             band = sum((np.maximum(np.asarray(g), 0) for g in gs), np.zeros(len(m.y_d)))
             short = np.maximum(self.target - e.feasible_lower, 0)
-            f = -m.y_d + self.gamma * band + self.weight * short
+            slow = np.maximum(self.min_y_d - np.asarray(m.y_d), 0) if self.min_y_d > 0 else 0
+            f = -m.y_d + self.gamma * band + self.weight * short + MIN_Y_D_WEIGHT * slow
             finite = np.isfinite(f) & np.all([np.isfinite(v) for v in (*m, *s)], axis=0)
             value = np.where(finite, f, np.inf)
             ok = finite & np.all([np.asarray(g) <= 0 for g in gs] or [True], axis=0)
             # robust-feasible only on the whole set: a proposal rejected on the screen never is
             ok &= (e.feasible_lower >= self.target) & (e.n == self.n_floors)
+            if self.min_y_d > 0:
+                ok &= np.asarray(m.y_d) >= self.min_y_d
             rows.append((value, ok, e))
         value = np.concatenate([r[0] for r in rows])
         ok = np.concatenate([r[1] for r in rows])
@@ -235,6 +247,8 @@ def estimator_record(cfg: dict) -> dict:
                    band_sigmas=band_sigmas(cfg))  # fmt: skip
     else:
         rec["weights"] = cfg["weights"]
+    if float(cfg.get("min_y_d", 0.0)) > 0:  # the speed floor [mm], only where one was set
+        rec.update(min_y_d=float(cfg["min_y_d"]), min_y_d_weight=MIN_Y_D_WEIGHT)
     return rec
 
 
