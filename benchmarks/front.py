@@ -4,6 +4,7 @@ validated on fresh samples that no run saw, beside the floor-robust design it st
 
     python benchmarks/front.py RUN_DIR [RUN_DIR ...] [--design NAME=FILE ...]
         [--uncertainty hobby] [--samples 1024] [--out runs/front] [--json]
+        [--add-to FRONT_JSON]
 
 For every run folder: its ``results.json``'s robust best (``robust.best``, whatever its
 feasibility on the run's own samples) and its target.  Each design is then simulated in C
@@ -13,6 +14,10 @@ mc seed 2025: the runs' own validation used 2024) — a stream no optimizer stag
 tuning draws from.  Prints a Markdown table (feasible fraction with its exact 95 % interval,
 standing fraction, mean Y_d, 3σ of X_d and R_d) and writes ``front.json`` and ``front.png``
 (mean Y_d against the feasible fraction, with the intervals) into ``--out``.
+
+``--add-to FRONT_JSON``: a front measured before (its ``front.json``) whose rows are kept as
+they are and drawn with the new ones; only the new designs are simulated.  Its error model,
+sample count and mc seed must be the run's (the same samples), else it is refused.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ def main(argv=None) -> int:
     p.add_argument("--samples", type=int, default=1024)
     p.add_argument("--out", default="runs/front")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--add-to", default=None, help="front.json of earlier rows to keep")
     args = p.parse_args(argv)
 
     import numpy as np
@@ -79,10 +85,24 @@ def main(argv=None) -> int:
                 "robust_feasible": True, "iteration": r["iteration"],
                 "own": {k: r.get(k) for k in ("y_d", "feasible_fraction", "floors")},
             }  # fmt: skip
+    seed = robust.floor_seed(robust.VALIDATION_STREAM, MC_SEED)
+    out, kept = {}, {}
+    if args.add_to:
+        with open(args.add_to) as fh:
+            old = json.load(fh)
+        same = (old.get("error_model") == model.to_dict(), old.get("samples") == args.samples,
+                old.get("mc_seed") == MC_SEED, old.get("floor_seed") == seed)  # fmt: skip
+        if not all(same):
+            print(f"front.py: {args.add_to} was measured on other samples (error model, "
+                  "--samples or mc seed differ)", file=sys.stderr)  # fmt: skip
+            return 2
+        kept = {k: v for k, v in old["designs"].items() if k not in designs}
+        out = {k: old["validation"][k] for k in kept}
+    if not designs:
+        print("front.py: no new design to simulate", file=sys.stderr)
+        return 2
     x = np.stack([np.asarray(d["design"], float) for d in designs.values()])
     ev = make_evaluator(engine="c", params=model.parameters())
-    seed = robust.floor_seed(robust.VALIDATION_STREAM, MC_SEED)
-    out = {}
     for key, m, s in (("hobby", model, seed), ("floor_only", floor, seed + 1)):
         est = unc.sample_estimate(x, m.random(args.samples, s), evaluator=ev, chunk=256)
         for i, name in enumerate(designs):
@@ -95,6 +115,7 @@ def main(argv=None) -> int:
                 "3sigma_r_d": float(3 * est.std.r_d[i]),
             }  # fmt: skip
     ev.close()
+    designs = {**kept, **designs}
     print(
         f"| design | target | robust-feasible on its own samples | {model.name}: feasible [95 %] "
         "| standing | mean Y_d | 3σ X_d | 3σ R_d | floor only: feasible | mean Y_d |"
