@@ -40,18 +40,14 @@ def main(argv=None) -> int:
 
     model = em.load(args.uncertainty)
     design, source = res.read_design_from(args.design)
-    f = gsa.design_outputs(make_evaluator(engine="c", params=model.parameters()), design, model)
+    evaluate = make_evaluator(engine="c", params=model.parameters())
     t0 = time.perf_counter()
-    # n, seed, s_max and points as the command's defaults: its two rounds are the first two here
-    tol = gsa.tolerance(lambda X: f(X)[:, 3], model, groups=args.groups.split(","),
-                        target=args.target, n=256, seed=0, others="zero", s_max=4.0, points=5,
-                        rounds=args.rounds)  # fmt: skip
-    doc = {"design": source, "error_model": model.name,
-           "tolerance": {"target": args.target, "others": "zero", "n": 256,
-                         "rounds": args.rounds, "groups": [t.to_dict() for t in tol]},
-           "checks": gsa.tolerance_checks(f, model, tol, "zero", 256, 0, print)}  # fmt: skip
-    doc["rollouts"] = int(sum(f.calls))
-    doc["wall_s"] = round(time.perf_counter() - t0, 1)
+    # the command's tolerance part (its n, seed, s_max, points and checks) with more rounds:
+    # its two rounds are the first two here
+    doc = gsa.analyse(evaluate, design, model, parts=("tolerance",), target=args.target,
+                      rounds=args.rounds, tolerance_groups=args.groups.split(","),
+                      echo=print)  # fmt: skip
+    doc.update(design=source, wall_s=round(time.perf_counter() - t0, 1))
     res.write_json_atomic(args.out, doc)
     print(gsa.format_report(doc))
     print(f"{doc['rollouts']} rollouts in {doc['wall_s']:.0f} s; wrote {args.out}")

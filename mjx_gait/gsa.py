@@ -488,7 +488,7 @@ def analyse(
     evaluate, design, model: ErrorModel, *, sobol_n: int = 128, morris_trajectories: int = 16,
     tolerance_n: int = 256, target: float = 0.95, others: str = "zero", s_max: float = 4.0,
     points: int = 5, rounds: int = 2, check_n: int = 256, collapse_n: int = 256, seed: int = 0,
-    parts=PARTS, echo=None,
+    parts=PARTS, echo=None, tolerance_groups=None,
 ) -> dict:  # fmt: skip
     """For ``design`` under ``model``, the ``parts`` (default all of ``PARTS``):
 
@@ -501,6 +501,7 @@ def analyse(
       alone), and for each tolerance found, a direct Monte Carlo check on ``check_n`` fresh
       independent samples at that σ (``ErrorModel.random``; 0: none).  Where two or more
       factors vary, the group ``ALL`` follows them: the whole model × s, every error at once.
+      ``tolerance_groups``: only these groups (factor or column names, ``ALL``), in order.
 
     Returns a JSON-ready dict (keys ``error_model``, ``rollouts`` and one per part; the
     tolerance's checks under ``checks``).  ``echo``: called with a line as each part starts."""
@@ -527,7 +528,8 @@ def analyse(
             outputs=OUTPUT_COLUMNS,
         ).to_dict()  # fmt: skip
     if "tolerance" in parts:
-        groups = list(model.varying()) + ([ALL] if g > 1 else [])
+        groups = (list(tolerance_groups) if tolerance_groups is not None
+                  else list(model.varying()) + ([ALL] if g > 1 else []))  # fmt: skip
         echo(f"tolerance: up to {rounds} rounds of {len(groups)} groups x {points} scales x "
              f"{tolerance_n} samples")  # fmt: skip
         tol = tolerance(lambda X: f(X)[:, 3], model, groups=groups, target=target,
