@@ -5,13 +5,15 @@ and its width K, and the number of samples P per proposal.
     python benchmarks/robust_study.py --start RUN_DIR [--start RUN_DIR ...]
         [--config NAME=METHOD:K:P[:KEY=VALUE,...] ...] [--proposals 100]
         [--uncertainty hobby] [--target 0.9] [--bands none] [--chance-weight 1000]
-        [--start-pick best|incumbents] [--samples 256] [--out runs/robust-study] [--json]
+        [--start-pick best|incumbents] [--seeds 1,2,3] [--samples 256]
+        [--out runs/robust-study] [--json]
 
 Every run starts from the deterministic optimum of a robust run folder (``deterministic.best``
 of its ``results.json``, so the study needs no deterministic stage) and runs only the robust
 stage (``search.run`` on ``robust.stage_objective``, the sample estimator) in C MuJoCo, with
-the robust seed of that folder's run (``--start-pick incumbents``: from the deterministic
-incumbent that ``robust.robust_start`` picks, at the cost of up to 8 further proposals).  A
+the robust seed of that folder's run, or each of ``--seeds`` in turn (``--start-pick
+incumbents``: from the deterministic incumbent that ``robust.robust_start`` picks, at the cost
+of up to 8 further proposals).  A
 config ``NAME=METHOD:K:P`` is a search method
 (``sa``: one proposal an iteration; a batch method: K proposals an iteration) on P samples
 per proposal, with optional robust-config entries (``move_prob=0.25``, ``chance_weight=1000``,
@@ -75,10 +77,18 @@ def main(argv=None) -> int:
     p.add_argument("--start-pick", choices=ROBUST_STARTS, default="best",
                    help="the robust stage's start: best (the deterministic best) or incumbents "
                    "(robust.robust_start: the deterministic incumbent of least robust F)")
+    p.add_argument("--seeds", default=None,
+                   help="comma-separated robust seeds, each run from every start with every "
+                   "config (default: each start folder's own seed)")
     p.add_argument("--out", default="runs/robust-study")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     configs = [_parse_config(s) for s in (args.config or DEFAULT_CONFIGS)]
+    try:
+        seeds = None if args.seeds is None else [int(v) for v in args.seeds.split(",")]
+    except ValueError:
+        raise SystemExit(f"robust_study: --seeds must be integers separated by commas, got "
+                         f"{args.seeds!r}") from None  # fmt: skip
 
     import numpy as np
 
@@ -96,8 +106,9 @@ def main(argv=None) -> int:
     rows = []
     for run in args.start:
         doc = res.load_results(os.path.join(run, "results.json"))
-        seed = int(doc["config"]["seed"])
-        for name, method, k, n_floors, extra in configs:
+        for seed, (name, method, k, n_floors, extra) in (
+            (sd, c) for sd in (seeds or [int(doc["config"]["seed"])]) for c in configs
+        ):
             iterations = max(1, round(args.proposals * 32 / (k * n_floors)))
             settings = dict(
                 seed=seed, uncertainty=args.uncertainty, robust_method=method, replicas=k,
@@ -135,7 +146,7 @@ def main(argv=None) -> int:
                     "mean_y_d": float(est.mean.y_d[0]),
                 })  # fmt: skip
                 r = rows[-1]
-                print(f"| {os.path.basename(run.rstrip('/'))} | {name} | {iterations} | "
+                print(f"| {os.path.basename(run.rstrip('/'))} | {seed} | {name} | {iterations} | "
                       f"{r['wall_s']:.0f} s | {pick} | {'yes' if own else 'no'} | "
                       f"{r['feasible_fraction']:.3f} [{lo:.3f}, {hi:.3f}] | "
                       f"{r['standing_fraction']:.3f} | {r['mean_y_d']:.1f} mm |", flush=True)

@@ -21,6 +21,9 @@ X_LIMIT_MM = 30.0  #: |X_d| ≤ 30 mm (g_1)
 R_LIMIT_DEG = 5.0  #: |R_d| ≤ 5° (g_2)
 Z_MIN_MM = 200.0  #: Z_h ≥ 200 mm (g_3)
 GAMMA = 1.0  #: penalty coefficient γ (Eq. 16)
+#: the height's scale in ``margin`` [mm]: the standing hip height (215.9 mm,
+#: ``model.STANDING_HIP_HEIGHT_MM``) above the limit, so a robot that ends upright has m_z ≈ 1
+Z_SCALE_MM = 15.9
 
 
 class Evaluation(NamedTuple):
@@ -59,6 +62,18 @@ def constraints(out, n_steps: int = N_OUTPUT_STEPS) -> Constraints:
         g3=Z_MIN_MM - out.z_h,
         h1=jnp.asarray(n_steps - out.n_s).astype(jnp.result_type(out.y_d)),
     )
+
+
+def margin(out, n_steps: int = N_OUTPUT_STEPS):
+    """The normalised margin of one rollout's feasibility (docs/robust.md "A soft chance"):
+    m = min((30 − |X_d|)/30, (5 − |R_d|)/5, (Z_h − 200)/15.9) [dimensionless]: the two drifts
+    in units of their limits, the height in units of the standing robot's margin above its
+    limit (``Z_SCALE_MM``); −inf where the robot fell (N_s < ``n_steps``) or an output is
+    not finite.  m ≥ 0 exactly where ``feasible`` holds."""
+    c = constraints(out, n_steps)
+    jnp = _xp(*c)
+    m = jnp.minimum(jnp.minimum(-c.g1 / X_LIMIT_MM, -c.g2 / R_LIMIT_DEG), -c.g3 / Z_SCALE_MM)
+    return jnp.where((c.h1 == 0) & _finite(out), m, -jnp.inf)
 
 
 def penalty(out, n_steps: int = N_OUTPUT_STEPS):

@@ -375,6 +375,64 @@ def test_a_sampled_search_with_a_speed_floor_stays_above_it():
     assert held["best"]["outcome"]["y_d"] >= 185.0 > free["best"]["outcome"]["y_d"]
 
 
+def test_the_margin_is_each_constraint_in_units_of_its_limit_and_nonnegative_where_feasible():
+    """``objective.margin``: min((30 − |X_d|)/30, (5 − |R_d|)/5, (Z_h − 200)/15.9), the
+    height's scale the standing robot's margin; −inf for a fall or a NaN; m ≥ 0 exactly
+    where ``objective.feasible`` holds."""
+    from mjx_gait import objective as obj
+    from mjx_gait.model import STANDING_HIP_HEIGHT_MM
+
+    assert obj.Z_SCALE_MM == pytest.approx(STANDING_HIP_HEIGHT_MM - obj.Z_MIN_MM)
+
+    o = Out(y_d=np.array([100.0, 100.0, 100.0, 100.0, np.nan]),
+            x_d=np.array([15.0, -3.0, 0.0, 0.0, 0.0]),
+            r_d=np.array([1.0, -4.0, 0.0, 0.0, 0.0]),
+            z_h=np.array([215.9, 215.9, 198.41, 215.9, 215.9]),
+            n_s=np.array([N, N, N, 10, N]))  # fmt: skip
+    m = obj.margin(o, N)
+    np.testing.assert_allclose(m[:3], [0.5, 0.2, -0.1], atol=1e-12)
+    assert m[3] == -np.inf and m[4] == -np.inf
+    rng = np.random.default_rng(5)
+    r = Out(y_d=np.full(400, 100.0), x_d=rng.normal(0, 30, 400), r_d=rng.normal(0, 5, 400),
+            z_h=rng.normal(215, 20, 400), n_s=np.where(rng.random(400) < 0.1, 10, N))  # fmt: skip
+    np.testing.assert_array_equal(obj.margin(r, N) >= 0, obj.feasible(r, N))
+
+
+def test_a_soft_chance_sees_a_sample_move_before_it_crosses_its_limit():
+    """On FakeEvaluator's V (R_d = slope·|u − 0.1|): two designs of the same count of
+    feasible floors, the second with a flatter V, have the same hard L but a larger soft L,
+    so F prefers the second only with ``chance_softness`` > 0; at τ → 0 the soft L is the
+    hard one; robust-feasibility and the recorded L are the count's at any τ."""
+    d = np.zeros((2, 4, 5))
+    d[:, 2, 0] = 36.0  # standing on every floor
+    d[0, 1, 0], d[1, 1, 0] = 3.0, 3.2  # slopes 587 and 560 deg per unit friction
+    got = {}
+    for tau in (0.0, 1e-9, 0.1):
+        f = robust.SampledObjective(FakeEvaluator(), cfg(screen=16, bands="none",
+                                                          chance_softness=tau))
+        f.renew(0)
+        got[tau] = f(d)
+    hard = got[0.0]
+    pts = f.points[:, 0]
+    counts = [int(np.sum(s * np.abs(pts - 0.1) <= 5.0)) for s in (587.0, 560.0)]
+    assert counts[0] == counts[1] < 16  # the same count, and not all feasible
+    lower = hard.outcome["feasible_lower"]
+    assert lower[0] == lower[1] and hard.value[1] - hard.value[0] == pytest.approx(
+        (3.0**2 - 3.2**2) * -1.0)  # only the speed differs: the flatter V is slower
+    np.testing.assert_allclose(got[1e-9].value, hard.value)
+    soft = got[0.1]
+    assert soft.value[1] < soft.value[0]  # the soft chance pays for the flatter V
+    for g in got.values():
+        np.testing.assert_array_equal(g.feasible, hard.feasible)
+        np.testing.assert_array_equal(g.outcome["feasible_lower"], lower)
+    assert "chance_softness" not in robust.estimator_record(cfg())
+    assert robust.estimator_record(cfg(chance_softness=0.1))["chance_softness"] == 0.1
+    with pytest.raises(ValueError, match="chance_softness must be >= 0"):
+        cfg(chance_softness=-0.1)
+    with pytest.raises(ValueError, match="chance_softness applies to the sample and sigma"):
+        cfg(chance_softness=0.1, estimator="fosm", portfolio=False)
+
+
 class FallsOn(_ValuesOnly):
     """An evaluator that falls (N_s = 10) exactly on the floors whose friction is in
     ``bad`` and walks feasibly (Y_d 150 mm, X_d = R_d = 0, Z_h 215 mm) on every other one;

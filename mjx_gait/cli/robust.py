@@ -70,6 +70,7 @@ ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
     "robust_start", "band_sigmas", "portfolio", "selection_samples", "min_y_d", "screen",
+    "chance_softness",
 )  # fmt: skip
 
 
@@ -193,6 +194,13 @@ def parse_args(argv):
         help="a speed floor for the sample and sigma robust stages [mm]: robust-feasible also "
         f"needs mean Y_d >= MM, and F adds {robust.MIN_Y_D_WEIGHT:g} per mm short "
         "(default 0: none)",
+    )  # fmt: skip
+    p.add_argument(
+        "--chance-softness", type=nonnegative_float, default=None, metavar="TAU",
+        help="a soft chance in the sample and sigma robust stages' F: each sample counts "
+        "sigmoid(margin / TAU), the margin in units of each constraint's limit (30 mm, 5 deg, "
+        "200 mm), so F sees a sample near its limits before it fails; robust-feasible still "
+        "counts (default 0: the count itself)",
     )  # fmt: skip
     p.add_argument(
         "--held-out-scale", type=nonnegative_float, default=None,

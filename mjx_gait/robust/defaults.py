@@ -59,6 +59,10 @@ DEFAULTS = {
     # MIN_Y_D_WEIGHT per mm short (0: none, the paper's objective); the search then buys
     # reliability at or above this speed instead of trading the speed away
     "min_y_d": 0.0,
+    # a soft chance (docs/robust.md "A soft chance"): F's L counts each sample by
+    # sigmoid(margin / chance_softness) instead of 0 or 1, the margin in units of each
+    # constraint's limit; 0: the count (the default); robust-feasible always uses the count
+    "chance_softness": 0.0,
     # the paper's 3σ bands (|μ_Xd| + 3σ_Xd ≤ 30 mm, |μ_Rd| + 3σ_Rd ≤ 5°, μ_Zh − 3σ_Zh ≥ 200 mm)
     # beside the chance constraint ("3sigma"), or the chance constraint alone ("none"; the
     # sampled estimators only: FOSM's constraints are the bands)
@@ -253,6 +257,11 @@ def check_estimator(cfg: dict) -> None:
     if float(cfg.get("min_y_d", 0.0)) > 0 and cfg["estimator"] == "fosm":
         raise ValueError("min_y_d applies to the sample and sigma estimators; FOSM's "
                          "objective is the paper's Eq. 36")  # fmt: skip
+    if not float(cfg.get("chance_softness", 0.0)) >= 0:
+        raise ValueError(f"chance_softness must be >= 0, got {cfg['chance_softness']}")
+    if float(cfg.get("chance_softness", 0.0)) > 0 and cfg["estimator"] == "fosm":
+        raise ValueError("chance_softness applies to the sample and sigma estimators; FOSM "
+                         "has no chance constraint")  # fmt: skip
     if cfg["sigma_rule"] not in ("ut", "gh"):
         raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
     if cfg["estimator"] == "sample":

@@ -75,6 +75,11 @@ class SampledObjective:
     every g_j ≤ 0 and L ≥ target on all the floors of the set.  With a speed floor
     ``min_y_d`` > 0 [mm], F adds ``MIN_Y_D_WEIGHT`` · max(0, min_y_d − μ_Yd) and
     robust-feasible also needs μ_Yd ≥ min_y_d (docs/robust.md "A speed floor").
+    With a ``chance_softness`` τ > 0 (docs/robust.md "A soft chance"), L in F is the same
+    bound of a soft count k_τ = Σ_i sigmoid(m_i / τ) instead of the count of feasible
+    samples, m_i the sample's normalised margin (``objective.margin``; a fall counts 0): F
+    then sees a sample move towards or away from its limits before it crosses one.
+    Robust-feasible and the recorded ``feasible_lower`` still use the count (τ → 0 gives it).
 
     ``estimator="sample"``: P = ``floors`` quasi-random samples of the run's error model
     (``ErrorModel.sample``; for ``paper``, the floors of ``qmc_floors``),
@@ -102,6 +107,7 @@ class SampledObjective:
         self.gamma, self.k = float(cfg["gamma"]), band_sigmas(cfg)
         self.target, self.weight = float(cfg["target"]), float(cfg["chance_weight"])
         self.min_y_d = float(cfg.get("min_y_d", 0.0))  # [mm]; a config from before it: none
+        self.softness = float(cfg.get("chance_softness", 0.0))  # τ; 0: the count itself
         self.confidence = float(cfg["confidence"])
         self.bands = cfg.get("bands", "3sigma") == "3sigma"
         self.seed, self.every = int(cfg["seed"]), int(cfg["renew_every"])
@@ -177,6 +183,23 @@ class SampledObjective:
         k = np.rint(np.asarray(e.feasible_fraction) * e.n)
         return e._replace(feasible_lower=np.asarray(chance_lower(k, e.n, self.confidence), float))
 
+    def soft_lower(self, e):
+        """The soft L of F from an ``Estimate`` (docs/robust.md "A soft chance"): the exact
+        bound of k_τ = Σ_i sigmoid(m_i / τ) of its n samples, or for sigma points the
+        quadrature-weighted mean of the sigmoids; ``e.feasible_lower`` itself at τ = 0."""
+        from scipy.special import expit
+
+        if not self.softness:
+            return e.feasible_lower
+        from mjx_gait.outcome import Outcome
+
+        out = Outcome(*e.values, n_s=e.n_s)
+        with np.errstate(invalid="ignore"):  # a fall: m = −inf, sigmoid 0
+            s = expit(np.asarray(self.obj.margin(out, self.n), float) / self.softness)
+        if self.estimator == "sigma":
+            return s @ e.weights
+        return np.asarray(chance_lower(s.sum(axis=1), e.n, self.confidence), float)
+
     def __call__(self, designs):
         from mjx_gait import objective as obj
 
@@ -187,7 +210,7 @@ class SampledObjective:
             c = obj.robust_constraints(m, s, np.full(len(m.y_d), self.n), self.n, self.k)
             gs = (c.g1, c.g2, c.g3) if self.bands else ()  # bands "none": the chance alone
             band = sum((np.maximum(np.asarray(g), 0) for g in gs), np.zeros(len(m.y_d)))
-            short = np.maximum(self.target - e.feasible_lower, 0)
+            short = np.maximum(self.target - self.soft_lower(e), 0)
             slow = np.maximum(self.min_y_d - np.asarray(m.y_d), 0) if self.min_y_d > 0 else 0
             f = -m.y_d + self.gamma * band + self.weight * short + MIN_Y_D_WEIGHT * slow
             finite = np.isfinite(f) & np.all([np.isfinite(v) for v in (*m, *s)], axis=0)
@@ -249,6 +272,8 @@ def estimator_record(cfg: dict) -> dict:
         rec["weights"] = cfg["weights"]
     if float(cfg.get("min_y_d", 0.0)) > 0:  # the speed floor [mm], only where one was set
         rec.update(min_y_d=float(cfg["min_y_d"]), min_y_d_weight=MIN_Y_D_WEIGHT)
+    if float(cfg.get("chance_softness", 0.0)) > 0:  # a soft chance in F, only where set
+        rec["chance_softness"] = float(cfg["chance_softness"])
     return rec
 
 
