@@ -720,3 +720,20 @@ def test_the_portfolio_rule_and_its_members():
         cfg(estimator="fosm", portfolio=True)
     with pytest.raises(ValueError, match="selection_samples must be >= 1"):
         cfg(selection_samples=0)
+
+
+def test_the_validation_takes_the_robust_best_by_f_when_nothing_was_robust_feasible():
+    """``validated_designs``: a robust-feasible best is validated as ``robust``; a robust
+    stage that found none has its best by F validated as ``robust_best`` (unless it is the
+    deterministic design itself); no robust stage: the deterministic design alone."""
+    from mjx_gait.robust.stages import validated_designs
+
+    det, other = _fake_design(0.0).tolist(), _fake_design(3.0).tolist()
+    doc = {"deterministic": {"best": {"design": det}}, "robust": None}
+    assert validated_designs(doc) == {"deterministic": det}
+    doc["robust"] = {"best": {"design": other, "feasible": True}}
+    assert validated_designs(doc) == {"deterministic": det, "robust": other}
+    doc["robust"]["best"]["feasible"] = False
+    assert validated_designs(doc) == {"deterministic": det, "robust_best": other}
+    doc["robust"]["best"]["design"] = det
+    assert validated_designs(doc) == {"deterministic": det}

@@ -312,7 +312,15 @@ def describe_portfolio(record: dict) -> str:
 
 def validated_designs(doc: dict) -> dict:
     """The designs the validation compares (name -> (4, 5) list [deg]): the deterministic
-    best, and the robust best where ``results.robust_feasible_best`` gives one."""
+    best, and the robust best where ``results.robust_feasible_best`` gives one; where a robust
+    stage ran and found nothing robust-feasible, its best by F as ``robust_best`` (unless it
+    is the deterministic design), so that the run still says on fresh samples how far the
+    search got (the delivered design, ``results.final_best``, stays the deterministic one)."""
     rob = res.robust_feasible_best(doc)
     det = {"deterministic": doc["deterministic"]["best"]["design"]}
-    return det if rob is None else {**det, "robust": rob["design"]}
+    if rob is not None:
+        return {**det, "robust": rob["design"]}
+    stage = (doc.get("robust") or {}).get("best") or {}
+    if stage.get("design") is not None and stage["design"] != det["deterministic"]:
+        return {**det, "robust_best": stage["design"]}
+    return det
