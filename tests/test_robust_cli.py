@@ -153,6 +153,8 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
          "min_y_d applies to the sample and sigma estimators"),
         (["--screen", "0"], "argument --screen: must be"),
         (["--chance-softness", "-0.1"], "argument --chance-softness: must be >= 0"),
+        (["--robust-step-start", "2"], "robust_step_start must be in (0, 1]"),
+        (["--robust-t-start", "0"], "argument --robust-t-start: must be > 0"),
         (["--estimator", "fosm", "--no-portfolio", "--chance-softness", "0.1"],
          "chance_softness applies to the sample and sigma estimators"),
     ],
@@ -165,14 +167,16 @@ def test_bad_estimator_options_get_one_line(tmp_path, args, message):
 
 
 def test_the_speed_floor_and_the_screen_reach_the_config():
-    """``--min-y-d`` [mm], ``--screen`` and ``--chance-softness`` are config entries like the
-    others: given, they reach the run's config (and so its checkpoint and results.json); not
-    given, the defaults (no floor, a screen of 8, the count) hold."""
+    """``--min-y-d`` [mm], ``--screen``, ``--chance-softness`` and the robust SA's first
+    temperature and move size are config entries like the others: given, they reach the run's
+    config (and so its checkpoint, results.json and the robust SA's schedule); not given,
+    the defaults (no floor, a screen of 8, the count, T 10, move 0.1) hold."""
     from mjx_gait import robust
     from mjx_gait.cli import given_options
     from mjx_gait.cli import robust as cli
 
     args = cli.parse_args(["--min-y-d", "100", "--screen", "32", "--chance-softness", "0.1",
+                           "--robust-step-start", "0.02", "--robust-t-start", "2",
                            "--out", "x"])  # fmt: skip
     given = given_options(args, cli.ROBUST_OPTIONS)
     assert given["min_y_d"] == 100.0 and given["screen"] == 32
@@ -181,10 +185,14 @@ def test_the_speed_floor_and_the_screen_reach_the_config():
     assert cfg["min_y_d"] == 100.0 and cfg["screen"] == 32 and cfg["chance_softness"] == 0.1
     assert robust.estimator_record(cfg)["min_y_d"] == 100.0
     assert robust.estimator_record(cfg)["chance_softness"] == 0.1
+    rc = robust.robust_config(cfg)  # what the robust SA is handed
+    assert (rc["step_start"], rc["t_start"]) == (0.02, 2.0) and rc["step_end"] == 0.005
     plain = given_options(cli.parse_args(["--out", "x"]), cli.ROBUST_OPTIONS)
     assert "min_y_d" not in plain and "screen" not in plain and "chance_softness" not in plain
     assert robust.config(**plain)["min_y_d"] == 0.0 and robust.config(**plain)["screen"] == 8
     assert robust.config(**plain)["chance_softness"] == 0.0
+    rc = robust.robust_config(robust.config(**plain))
+    assert (rc["step_start"], rc["t_start"]) == robust.ROBUST_STEPS["sample"][:1] + (10.0,)
 
 
 def _toy_rollout(design, u):

@@ -70,7 +70,7 @@ ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
     "robust_start", "band_sigmas", "portfolio", "selection_samples", "min_y_d", "screen",
-    "chance_softness",
+    "chance_softness", "robust_t_start", "robust_step_start",
 )  # fmt: skip
 
 
@@ -106,6 +106,18 @@ def parse_args(argv):
         "--robust-iterations", type=positive_int, default=None,
         help="robust SA iterations (default by --estimator: "
         + ", ".join(f"{n} for {e}" for e, n in robust.ROBUST_ITERATIONS.items()) + ")",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust-t-start", type=positive_float, default=None, metavar="T",
+        help="the robust SA's first temperature [objective units, mm] (default "
+        f"{robust.DEFAULTS['robust_t_start']:g}; it cools to "
+        f"{robust.DEFAULTS['robust_t_end']:g})",
+    )  # fmt: skip
+    p.add_argument(
+        "--robust-step-start", type=positive_float, default=None, metavar="S",
+        help="the robust SA's first move size, a fraction of each bound's width (default by "
+        "--estimator: " + ", ".join(f"{v[0]:g} for {e}" for e, v in robust.ROBUST_STEPS.items())
+        + "); a smaller one keeps a continued run (--start a robust design) near its start",
     )  # fmt: skip
     p.add_argument(
         "--weights", choices=("default", "paper-eq28"), default=None,

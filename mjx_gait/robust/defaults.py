@@ -262,6 +262,12 @@ def check_estimator(cfg: dict) -> None:
     if float(cfg.get("chance_softness", 0.0)) > 0 and cfg["estimator"] == "fosm":
         raise ValueError("chance_softness applies to the sample and sigma estimators; FOSM "
                          "has no chance constraint")  # fmt: skip
+    step = cfg.get("robust_step_start")
+    if step is not None and not 0 < float(step) <= 1:
+        raise ValueError(f"robust_step_start must be in (0, 1] (a fraction of each bound's "
+                         f"width), got {step}")  # fmt: skip
+    if not float(cfg.get("robust_t_start", 1.0)) > 0:
+        raise ValueError(f"robust_t_start must be > 0, got {cfg['robust_t_start']}")
     if cfg["sigma_rule"] not in ("ut", "gh"):
         raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
     if cfg["estimator"] == "sample":
