@@ -425,6 +425,16 @@ def test_a_soft_chance_sees_a_sample_move_before_it_crosses_its_limit():
     for g in got.values():
         np.testing.assert_array_equal(g.feasible, hard.feasible)
         np.testing.assert_array_equal(g.outcome["feasible_lower"], lower)
+    # sigma points: L_τ is the quadrature-weighted mean of the sigmoids (FakeEvaluator's
+    # Z_h 215 mm gives the height's margin 15/15.9; X_d is 0)
+    from scipy.special import expit
+
+    g = robust.SampledObjective(FakeEvaluator(), cfg(estimator="sigma", bands="none",
+                                                     chance_softness=0.1))  # fmt: skip
+    r = 1000.0 * (1 - 0.95 * 3.0 / 6.9) * np.abs(g.points[:, 0] - 0.1)
+    lower = expit(np.minimum(1 - r / 5, 15 / 15.9) / 0.1) @ g.weights
+    assert 0 < lower < 0.9  # the shortfall term is in play
+    assert g(d[:1]).value[0] == pytest.approx(-(200 - 9.0) + 500 * (0.9 - lower))
     assert "chance_softness" not in robust.estimator_record(cfg())
     assert robust.estimator_record(cfg(chance_softness=0.1))["chance_softness"] == 0.1
     with pytest.raises(ValueError, match="chance_softness must be >= 0"):

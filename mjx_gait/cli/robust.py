@@ -211,8 +211,8 @@ def parse_args(argv):
         "--chance-softness", type=nonnegative_float, default=None, metavar="TAU",
         help="a soft chance in the sample and sigma robust stages' F: each sample counts "
         "sigmoid(margin / TAU), the margin in units of each constraint's limit (30 mm, 5 deg, "
-        "200 mm), so F sees a sample near its limits before it fails; robust-feasible still "
-        "counts (default 0: the count itself)",
+        "and the standing robot's 15.9 mm of height), so F sees a sample near its limits "
+        "before it fails; robust-feasible still counts (default 0: the count itself)",
     )  # fmt: skip
     p.add_argument(
         "--held-out-scale", type=nonnegative_float, default=None,

@@ -187,10 +187,10 @@ class SampledObjective:
         """The soft L of F from an ``Estimate`` (docs/robust.md "A soft chance"): the exact
         bound of k_τ = Σ_i sigmoid(m_i / τ) of its n samples, or for sigma points the
         quadrature-weighted mean of the sigmoids; ``e.feasible_lower`` itself at τ = 0."""
-        from scipy.special import expit
-
         if not self.softness:
             return e.feasible_lower
+        from scipy.special import expit
+
         from mjx_gait.outcome import Outcome
 
         out = Outcome(*e.values, n_s=e.n_s)
