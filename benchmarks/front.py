@@ -12,12 +12,14 @@ MuJoCo on ``--samples`` independent samples of the error model (``ErrorModel.ran
 its floor alone, drawn from the pipeline's validation stream (``robust.VALIDATION_STREAM``,
 mc seed 2025: the runs' own validation used 2024) — a stream no optimizer stage, study or
 tuning draws from.  Prints a Markdown table (feasible fraction with its exact 95 % interval,
-standing fraction, mean Y_d, 3σ of X_d and R_d) and writes ``front.json`` and ``front.png``
-(mean Y_d against the feasible fraction, with the intervals) into ``--out``.
+standing fraction, mean Y_d, 3σ of X_d and R_d) and writes it as ``front.md``, with
+``front.json`` and ``front.png`` (mean Y_d against the feasible fraction, with the intervals),
+into ``--out``.
 
 ``--add-to FRONT_JSON``: a front measured before (its ``front.json``) whose rows are kept as
 they are and drawn with the new ones; only the new designs are simulated.  Its error model,
-sample count and mc seed must be the run's (the same samples), else it is refused.
+sample count and mc seed must be the run's (the same samples), else it is refused.  With no
+new design it simulates nothing and only redraws the table, ``front.json`` and the figure.
 """
 
 from __future__ import annotations
@@ -98,12 +100,14 @@ def main(argv=None) -> int:
             return 2
         kept = {k: v for k, v in old["designs"].items() if k not in designs}
         out = {k: old["validation"][k] for k in kept}
-    if not designs:
-        print("front.py: no new design to simulate", file=sys.stderr)
+    if not designs and not kept:
+        print("front.py: no design to simulate", file=sys.stderr)
         return 2
-    x = np.stack([np.asarray(d["design"], float) for d in designs.values()])
-    ev = make_evaluator(engine="c", params=model.parameters())
-    for key, m, s in (("hobby", model, seed), ("floor_only", floor, seed + 1)):
+    # with --add-to and no new design: the table, front.json and the figure are redrawn only
+    x = np.stack([np.asarray(d["design"], float) for d in designs.values()]) if designs else None
+    ev = make_evaluator(engine="c", params=model.parameters()) if designs else None
+    parts = (("hobby", model, seed), ("floor_only", floor, seed + 1)) if designs else ()
+    for key, m, s in parts:
         est = unc.sample_estimate(x, m.random(args.samples, s), evaluator=ev, chunk=256)
         for i, name in enumerate(designs):
             k = int(round(float(est.feasible_fraction[i]) * args.samples))
@@ -114,20 +118,21 @@ def main(argv=None) -> int:
                 "mean_y_d": float(est.mean.y_d[i]), "3sigma_x_d": float(3 * est.std.x_d[i]),
                 "3sigma_r_d": float(3 * est.std.r_d[i]),
             }  # fmt: skip
-    ev.close()
+    if ev is not None:
+        ev.close()
     designs = {**kept, **designs}
-    print(
+    table = [
         f"| design | target | robust-feasible on its own samples | {model.name}: feasible [95 %] "
-        "| standing | mean Y_d | 3σ X_d | 3σ R_d | floor only: feasible | mean Y_d |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|")
+        "| standing | mean Y_d | 3σ X_d | 3σ R_d | floor only: feasible | mean Y_d |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for name, d in designs.items():
         h, f = out[name]["hobby"], out[name]["floor_only"]
         own = d.get("own")
         own_text = "—" if own is None else (
             f"{'yes' if d['robust_feasible'] else 'no'} ({own['feasible_fraction']:.2f} of "
             f"{own['floors']}, it. {d['iteration']})")  # fmt: skip
-        print(
+        table.append(
             f"| {name} | {d['target'] or '—'} | {own_text} | {h['feasible_fraction']:.3f} "
             f"[{h['interval_95'][0]:.3f}, {h['interval_95'][1]:.3f}] | "
             f"{h['standing_fraction']:.3f} | {h['mean_y_d']:.1f} mm | {h['3sigma_x_d']:.1f} mm | "
@@ -136,8 +141,10 @@ def main(argv=None) -> int:
     doc = {"kind": "front", "error_model": model.to_dict(), "samples": args.samples,
            "mc_seed": MC_SEED, "floor_seed": seed, "designs": designs,
            "validation": out}  # fmt: skip
+    print("\n".join(table))
     os.makedirs(args.out, exist_ok=True)
     res.write_json_atomic(os.path.join(args.out, "front.json"), doc)
+    res.write_text_atomic(os.path.join(args.out, "front.md"), "\n".join(table) + "\n")
     _figure(out, designs, model.name, os.path.join(args.out, "front.png"))
     if args.json:
         print(json.dumps(doc))
