@@ -346,7 +346,7 @@ class _Loop:
         first = self.objective(self.start[None])
         self.state = self.kernel.init(jnp.asarray(self.start), first.value[0], first.feasible[0])
         self.key = jax.random.key(self.seed)
-        self.history = []
+        self.history, self.stage_bests = [], []
         self.best_outcome = {n: float(v[0]) for n, v in first.outcome.items()}
         self.best_feasible = bool(first.feasible[0])
         self.best_iteration = 0
@@ -365,6 +365,7 @@ class _Loop:
         self.state = ckpt.state_from(template, snap["state"], what=self.method)
         self.key = jax.random.wrap_key_data(jnp.asarray(snap["key"], jnp.uint32))
         self.history = list(snap["history"])
+        self.stage_bests = list(snap.get("stage_bests", []))  # a snapshot from before: none
         self.best_outcome = dict(snap["best_outcome"])
         self.best_feasible = bool(snap["best_feasible"])
         self.best_iteration = int(snap["best_iteration"])
@@ -402,6 +403,11 @@ class _Loop:
 
         s = self.state
         b = s.bests
+        # the best by F of the set that ends here: a candidate of the robust stage's final
+        # selection (robust.reselect), which re-scores a run's stage bests on fresh samples
+        bv = float(b.best_value)
+        self.stage_bests.append({"iteration": it - 1, "design": res.design_list(b.best_design),
+                                 "objective": round(bv, 4) if np.isfinite(bv) else None})
         cur = np.asarray(self.kernel.current(s), float)
         w = len(cur)
         incumbents = np.stack(
@@ -484,6 +490,7 @@ class _Loop:
             "state": ckpt.state_arrays(self.state),
             "key": np.asarray(jax.random.key_data(self.key)),
             "history": [dict(r) for r in self.history],  # copies: the run goes on
+            "stage_bests": [dict(r) for r in self.stage_bests],
             "best_outcome": dict(self.best_outcome),
             "best_feasible": self.best_feasible,
             "best_iteration": self.best_iteration,
@@ -510,6 +517,8 @@ class _Loop:
             "replicas": self.k,
             "iterations": self.done,
         }
+        if self.stage_bests:  # an objective with a floor schedule that renewed its set
+            out["stage_bests"] = self.stage_bests
         ladder = self.kernel.diagnostics(self.state).get("ladder")
         if ladder is not None:
             out["ladder"] = [float(f"{t:.6g}") for t in ladder]

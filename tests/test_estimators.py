@@ -702,6 +702,69 @@ def test_the_portfolio_keeps_the_fastest_design_that_holds_on_its_selection_samp
     assert "no robust-feasible design" in describe_portfolio(rec["portfolio"])
 
 
+def test_the_final_selection_keeps_the_candidate_that_holds_on_fresh_samples():
+    """On FakeEvaluator, a run whose in-loop best is the sharp V (Y_d 200 mm, feasible on
+    about 38 % of floors: a 32-sample search can still crown it by luck) and whose floor sets
+    ended on the flat V (6.9: 152.4 mm, feasible almost everywhere) and the V between (6.0:
+    164 mm, about 99.6 %).  On 256 fresh samples of RESELECT_STREAM the sharp V is not
+    robust-feasible and the one between is the fastest that is: kept, with its figures there;
+    F there counts (a softness of the stage is not used); the in-loop best is kept in the
+    record.  ``reselect`` = 2 takes only the in-loop best and the last floor set's."""
+    from mjx_gait.robust.stages import describe_reselection
+
+    c = cfg(bands="none", reselect=3, reselect_samples=256, chance_softness=0.1)
+    sharp, flat, between = (_fake_design(v) for v in (0.0, 6.9, 6.0))
+    run = _run_record(sharp, feasible=True, iteration=29)
+    run["best"]["objective"] = -200.0
+    run["stage_bests"] = [{"iteration": 9, "design": flat.tolist(), "objective": -150.0},
+                          {"iteration": 19, "design": between.tolist(), "objective": -160.0},
+                          {"iteration": 24, "design": between.tolist(), "objective": -161.0}]
+
+    class Recording(FakeEvaluator):
+        def __init__(self):
+            super().__init__()
+            self.envs = []
+
+        def __call__(self, designs, env):
+            self.envs.append((np.asarray(designs, float), np.asarray(env, float)))
+            return super().__call__(designs, env)
+
+    ev = Recording()
+    out = robust.reselect(run, ev, c)
+    rec = out["reselection"]
+    assert [r["iteration"] for r in rec["candidates"]] == [29, 24, 9]  # 19: the same as 24
+    assert [r["robust_feasible"] for r in rec["candidates"]] == [False, True, True]
+    assert rec["chosen"] == 1 and out["best"]["design"] == between.tolist()
+    assert out["best"]["feasible"] and out["best"]["iteration"] == 24
+    assert out["best"]["objective"] == pytest.approx(-164.0)  # no shortfall: the count
+    assert out["best"]["outcome"]["y_d"] == pytest.approx(164.0)
+    assert out["best"]["outcome"]["floors"] == 256
+    assert rec["candidates"][0]["feasible_fraction"] == pytest.approx(0.38, abs=0.07)
+    assert rec["in_loop_best"] == run["best"] and run["best"]["design"] == sharp.tolist()
+    seed = robust.floor_seed(robust.RESELECT_STREAM, c["seed"])
+    assert rec["seed"] == seed and rec["samples"] == 256
+    pts = robust.error_model(c).sample(256, seed)
+    # every candidate on the same 256 samples: each call has the three, on a block of them
+    assert all(np.array_equal(x, np.stack([sharp, between, flat])) for x, _ in ev.envs)
+    np.testing.assert_array_equal(np.concatenate([e[0] for _, e in ev.envs]), pts)
+    lines = describe_reselection(rec).splitlines()
+    assert "3 candidates on 256 samples" in lines[0] and "<- kept" in lines[2]
+    two = robust.reselect(run, FakeEvaluator(), dict(c, reselect=2))
+    assert [r["iteration"] for r in two["reselection"]["candidates"]] == [29, 24]
+    # none robust-feasible there: the least F (the shortfall's penalty decides)
+    worse = dict(run, stage_bests=[{"iteration": 9, "design": _fake_design(1.0).tolist(),
+                                    "objective": -199.0}])  # fmt: skip
+    out = robust.reselect(worse, FakeEvaluator(), c)
+    rows = out["reselection"]["candidates"]
+    assert not any(r["robust_feasible"] for r in rows) and not out["best"]["feasible"]
+    f = [r["objective"] for r in rows]
+    assert out["reselection"]["chosen"] == int(np.argmin(f)) and f[0] != f[1]
+    with pytest.raises(ValueError, match="reselect applies to the sample estimator"):
+        cfg(reselect=2, estimator="sigma")
+    with pytest.raises(ValueError, match="reselect must be a whole number"):
+        cfg(reselect=-1)
+
+
 def test_the_portfolio_rule_and_its_members():
     from mjx_gait.robust.stages import pick_member
 

@@ -157,6 +157,10 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
         (["--robust-t-start", "0"], "argument --robust-t-start: must be > 0"),
         (["--estimator", "fosm", "--no-portfolio", "--chance-softness", "0.1"],
          "chance_softness applies to the sample and sigma estimators"),
+        (["--reselect", "-1"], "argument --reselect: must be"),
+        (["--reselect", "3", "--estimator", "sigma"], "reselect applies to the sample estimator"),
+        (["--reselect", "3", "--reselect-samples", "8"],
+         "reselect_samples 8 cannot show the target 0.95 at confidence 0.8"),
     ],
 )
 def test_bad_estimator_options_get_one_line(tmp_path, args, message):
@@ -167,20 +171,23 @@ def test_bad_estimator_options_get_one_line(tmp_path, args, message):
 
 
 def test_the_speed_floor_and_the_screen_reach_the_config():
-    """``--min-y-d`` [mm], ``--screen``, ``--chance-softness`` and the robust SA's first
-    temperature and move size are config entries like the others: given, they reach the run's
-    config (and so its checkpoint, results.json and the robust SA's schedule); not given,
-    the defaults (no floor, a screen of 8, the count, T 10, move 0.1) hold."""
+    """``--min-y-d`` [mm], ``--screen``, ``--chance-softness``, ``--reselect`` (and its
+    samples) and the robust SA's first temperature and move size are config entries like the
+    others: given, they reach the run's config (and so its checkpoint, results.json and the
+    robust SA's schedule); not given, the defaults (no floor, a screen of 8, the count, no
+    final selection, T 10, move 0.1) hold."""
     from mjx_gait import robust
     from mjx_gait.cli import given_options
     from mjx_gait.cli import robust as cli
 
     args = cli.parse_args(["--min-y-d", "100", "--screen", "32", "--chance-softness", "0.1",
                            "--robust-step-start", "0.02", "--robust-t-start", "2",
+                           "--reselect", "4", "--reselect-samples", "128",
                            "--out", "x"])  # fmt: skip
     given = given_options(args, cli.ROBUST_OPTIONS)
     assert given["min_y_d"] == 100.0 and given["screen"] == 32
     assert given["chance_softness"] == 0.1
+    assert (given["reselect"], given["reselect_samples"]) == (4, 128)
     cfg = robust.config(**given)
     assert cfg["min_y_d"] == 100.0 and cfg["screen"] == 32 and cfg["chance_softness"] == 0.1
     assert robust.estimator_record(cfg)["min_y_d"] == 100.0
@@ -191,6 +198,7 @@ def test_the_speed_floor_and_the_screen_reach_the_config():
     assert "min_y_d" not in plain and "screen" not in plain and "chance_softness" not in plain
     assert robust.config(**plain)["min_y_d"] == 0.0 and robust.config(**plain)["screen"] == 8
     assert robust.config(**plain)["chance_softness"] == 0.0
+    assert "reselect" not in plain and robust.config(**plain)["reselect"] == 0  # off
     rc = robust.robust_config(robust.config(**plain))
     assert (rc["step_start"], rc["t_start"]) == robust.ROBUST_STEPS["sample"][:1] + (10.0,)
 
@@ -234,6 +242,37 @@ def test_engine_c_runs_every_value_stage_in_c_and_fosm_in_mjx(estimator):
     assert robust.stage_engines(doc)["validation monte carlo"] == "c"
     if estimator == "sample":
         assert doc["robust"]["best"]["outcome"]["floors"] == 8
+
+
+def test_a_final_selection_in_the_pipeline_delivers_its_pick():
+    """``reselect``: the robust stage's last candidates (one renewal in 6 iterations at
+    ``renew_every`` 5, so a stage best and the end's best) run on fresh samples of
+    RESELECT_STREAM; ``robust.best`` is the pick, scored there, and the validation runs it
+    (C, 0.2 s horizon)."""
+    import mjx_gait as mg
+    from mjx_gait import robust
+
+    evc = mg.make_evaluator(engine="c", n_output_steps=10, early_stop=True)
+    cfg = robust.config(quick=True, method="sa", iterations=2, robust_iterations=6,
+                        mc_samples=4, portfolio=False, reselect=2,
+                        reselect_samples=16)  # fmt: skip
+    fosm = mg.Evaluator.from_rollout(_toy_rollout, params=evc.params, n_output_steps=10)
+    doc, _ = robust.pipeline(evc, mg.PRESETS["mjx-sa0"], cfg, progress=False,
+                             fosm_evaluate=fosm)  # fmt: skip
+    evc.close()
+    rob = doc["robust"]
+    assert [r["iteration"] for r in rob["stage_bests"]] == [5]
+    sel = rob["reselection"]
+    assert sel["samples"] == 16 and 1 <= len(sel["candidates"]) <= 2
+    pick = sel["candidates"][sel["chosen"]]
+    assert rob["best"]["iteration"] == pick["iteration"]
+    assert rob["best"]["outcome"]["floors"] == 16 and rob["best"]["feasible"] is pick[
+        "robust_feasible"]  # fmt: skip
+    assert sel["in_loop_best"]["outcome"]["floors"] == robust.QUICK["floors"]
+    designs = doc["validation"]["designs"]
+    if rob["best"]["design"] != doc["deterministic"]["best"]["design"]:
+        assert list(designs)[1] == ("robust" if rob["best"]["feasible"] else "robust_best")
+    json.dumps(doc, allow_nan=False)  # results.json holds it
 
 
 _CLI_ENGINE_C = """

@@ -659,6 +659,12 @@ def test_a_renewal_reports_the_incumbent_on_the_new_floors_or_drops_it(method):
         assert b["objective"] == pytest.approx(float(again.value[0]), abs=1e-3)
         events = [r for r in out["history"] if r.get("event")]
         assert b["feasible"] is keep and bool(again.feasible[0]) is keep, (method, keep)
+        # the best by F of the set that ended (the final selection's candidate), with its F
+        # there: one renewal, before iteration 11
+        (sb,) = out["stage_bests"]
+        assert sb["iteration"] == 10
+        f0 = float(_toy(np.asarray(sb["design"])[None]).value[0])
+        assert sb["objective"] == pytest.approx(f0, abs=1e-3)
         if keep:
             assert not events
         else:

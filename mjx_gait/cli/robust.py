@@ -55,6 +55,7 @@ from mjx_gait.cli import (
     given_options,
     interrupted_message,
     nonnegative_float,
+    nonnegative_int,
     nonnegative_pair,
     positive_float,
     positive_int,
@@ -70,7 +71,7 @@ ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "robust_iterations", "mc_samples", "weights", "sigma", "estimator", "floors", "target",
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
     "robust_start", "band_sigmas", "portfolio", "selection_samples", "min_y_d", "screen",
-    "chance_softness", "robust_t_start", "robust_step_start",
+    "chance_softness", "robust_t_start", "robust_step_start", "reselect", "reselect_samples",
 )  # fmt: skip
 
 
@@ -183,6 +184,18 @@ def parse_args(argv):
         "--selection-samples", type=positive_int, default=None,
         help="samples of the error model that choose between the portfolio's designs (default "
         f"{robust.DEFAULTS['selection_samples']})",
+    )  # fmt: skip
+    p.add_argument(
+        "--reselect", type=nonnegative_int, default=None, metavar="N",
+        help="a final selection for the sample robust stage: its last N candidates (its best "
+        "by F at the end of each floor set, and at the end) run on --reselect-samples fresh "
+        "samples of a stream of their own, and it keeps the one of least F there, "
+        "robust-feasible first (default 0: off, the in-loop best; docs/robust.md)",
+    )  # fmt: skip
+    p.add_argument(
+        "--reselect-samples", type=positive_int, default=None, metavar="M",
+        help="samples of the error model of --reselect's final selection (default "
+        f"{robust.DEFAULTS['reselect_samples']})",
     )  # fmt: skip
     p.add_argument(
         "--bands", choices=robust.BANDS, default=None,

@@ -43,6 +43,13 @@ DEFAULTS = {
     # no bands, and FOSM needs them)
     "portfolio": None,
     "selection_samples": 512,
+    # the final selection (docs/robust.md "A final selection"): the robust stage's last
+    # `reselect` candidates (its best by F at the end of each floor set, and at the end) run on
+    # reselect_samples quasi-random samples of RESELECT_STREAM, and the stage keeps the one of
+    # least F there (counted chance: no softness), robust-feasible first.  0: off (the in-loop
+    # best, as before); the sample estimator only
+    "reselect": 0,
+    "reselect_samples": 256,
     # the robust stage's estimator (docs/robust.md "Estimators"): "sample" (P floors per
     # proposal, chance constraint), "sigma" (sigma points) or "fosm" (the paper's Eq. 36)
     "estimator": "sample",
@@ -120,6 +127,9 @@ OPTIMIZER_STREAM, VALIDATION_STREAM, TUNING_STREAM = 16001, 16002, 16003
 #: the portfolio's selection samples: a stream of their own, so that neither the optimizer's
 #: floor sets nor the validation's samples choose between the portfolio's designs
 SELECTION_STREAM = 16004
+#: the final selection's samples (``robust.reselect``): a stream of their own, so that the
+#: candidates are not compared on the floors that chose them, nor on the validation's
+RESELECT_STREAM = 16005
 
 
 def floor_seed(stream: int, seed: int, index: int = 0) -> int:
@@ -245,6 +255,17 @@ def check_estimator(cfg: dict) -> None:
                          "--no-portfolio with --estimator fosm")  # fmt: skip
     if cfg.get("portfolio") and not int(cfg.get("selection_samples", 0)) >= 1:
         raise ValueError(f"selection_samples must be >= 1, got {cfg['selection_samples']}")
+    if int(cfg.get("reselect", 0)) < 0 or int(cfg.get("reselect", 0)) != float(
+            cfg.get("reselect", 0)):  # fmt: skip
+        raise ValueError(f"reselect must be a whole number >= 0, got {cfg['reselect']}")
+    if int(cfg.get("reselect", 0)) > 0:
+        if cfg["estimator"] != "sample":
+            raise ValueError("reselect applies to the sample estimator (its floor sets give "
+                             "the candidates)")  # fmt: skip
+        n, c, t = int(cfg["reselect_samples"]), float(cfg["confidence"]), float(cfg["target"])
+        if n < 2 or (1.0 - c) ** (1.0 / n) < t:
+            raise ValueError(f"reselect_samples {cfg['reselect_samples']} cannot show the target "
+                             f"{t:g} at confidence {c:g}: use more")  # fmt: skip
     if not band_sigmas(cfg) > 0:
         raise ValueError(f"band_sigmas must be > 0, got {cfg['band_sigmas']}")
     if band_sigmas(cfg) != K_SIGMA and cfg["estimator"] == "fosm":

@@ -201,9 +201,13 @@ class SampledObjective:
         return np.asarray(chance_lower(s.sum(axis=1), e.n, self.confidence), float)
 
     def __call__(self, designs):
+        return self.score(self.estimate(designs))
+
+    def score(self, ests):
+        """F of the ``Estimate``s of ``estimate`` (or of any estimates on this objective's
+        P samples: the final selection's, ``robust.reselect``) → ``search.Evaluation``."""
         from mjx_gait import objective as obj
 
-        ests = self.estimate(designs)
         rows = []
         for e in ests:
             m, s = e.mean, e.std

@@ -19,6 +19,7 @@ from mjx_gait.engine import Evaluator
 from mjx_gait.robust.defaults import (
     DEFAULTS,
     PORTFOLIO,
+    RESELECT_STREAM,
     ROBUST_STARTS,
     SELECTION_STREAM,
     error_model,
@@ -132,6 +133,9 @@ def pipeline(
             )  # fmt: skip
             snap0 = None
             run.update(estimator_record(mcfg), engine=rob_ev.engine, start=start_record)
+            if int(mcfg.get("reselect", 0)) > 0:
+                run = reselect(run, rob_ev, mcfg)
+                echo(describe_reselection(run["reselection"]))
             done.append(run)
             echo(format_robust_history(run["history"]))
         rob = done[0]
@@ -209,6 +213,82 @@ def describe_start(record: dict) -> str:
     score = "no finite F" if f is None else f"robust F {f:.1f}"
     return (f"robust stage: starts from the deterministic incumbent of it. {record['iteration']} "
             f"({score}, the least of {record['proposals']} incumbents on the first floor set)")
+
+
+def reselect(run: dict, evaluate, cfg: dict) -> dict:
+    """The final selection (docs/robust.md "A final selection") → ``run`` with ``best`` the
+    pick, on the selection's samples, and ``reselection`` (the candidates' figures, the pick,
+    the in-loop best it replaced).
+
+    A 32-sample search keeps the design that its last floor set liked best: among many
+    proposals, the one whose luck on those floors was largest (the winner's curse).  The
+    candidates here are the run's best by F at the end of each floor set
+    (``run["stage_bests"]``, recorded by ``search.run`` at each renewal) and at the end
+    (``run["best"]``), the last ``cfg["reselect"]`` distinct ones; each runs on the same
+    ``cfg["reselect_samples"]`` quasi-random samples of the run's error model from
+    ``RESELECT_STREAM`` (seed ``cfg["seed"]``: neither the optimizer's floors nor the
+    validation's, nor the portfolio's) and is scored by the stage's own F
+    (``SampledObjective.score``) with the count in the chance term (no softness).  The pick:
+    of those robust-feasible there (L ≥ target, bands, speed floor), the one of least F;
+    with none, the least F.  Ties go to the in-loop best, then the later candidate."""
+    from mjx_gait import uncertainty as unc
+    from mjx_gait.robust.objectives import SampledObjective
+
+    n, want = int(cfg["reselect_samples"]), int(cfg["reselect"])
+    cands = [dict(run["best"], stage_best=False)]
+    for row in reversed(run.get("stage_bests") or []):
+        if len(cands) >= want:
+            break
+        if all(row["design"] != c["design"] for c in cands):
+            cands.append(dict(row, stage_best=True))
+    seed = floor_seed(RESELECT_STREAM, cfg["seed"])
+    sel_cfg = dict(cfg, floors=n, screen=n, chance_softness=0.0, renew_every=0)
+    objective = SampledObjective(evaluate, sel_cfg)
+    x = np.stack([np.asarray(c["design"], float) for c in cands])
+    est = unc.sample_estimate(x, objective.model.sample(n, seed), evaluator=evaluate,
+                              confidence=float(cfg["confidence"]), chunk=unc.MC_CHUNK)  # fmt: skip
+    ev = objective.score([est])
+    value = np.where(np.isfinite(ev.value), ev.value, np.inf)
+    ok = np.asarray(ev.feasible, bool)
+    pool = np.flatnonzero(ok) if ok.any() else np.arange(len(cands))
+    pick = int(pool[np.argmin(value[pool])])  # argmin: the first of equal F
+    rows = []
+    for j, c in enumerate(cands):
+        f = float(value[j])
+        rows.append({"iteration": int(c["iteration"]), "stage_best": c["stage_best"],
+                     "in_loop_objective": c.get("objective"),
+                     "objective": round(f, 4) if np.isfinite(f) else None,
+                     "robust_feasible": bool(ok[j]),
+                     "feasible_fraction": round(float(est.feasible_fraction[j]), 4),
+                     "feasible_lower": round(float(est.feasible_lower[j]), 4),
+                     "mean_y_d": _finite(est.mean.y_d[j])})  # fmt: skip
+    outcome = {k: float(np.asarray(v)[pick]) for k, v in ev.outcome.items()}
+    best = {"design": cands[pick]["design"], "outcome": res.outcome_dict(outcome),
+            "feasible": bool(ok[pick]), "iteration": int(cands[pick]["iteration"]),
+            "objective": rows[pick]["objective"]}  # fmt: skip
+    record = {"samples": n, "seed": seed, "stream": RESELECT_STREAM, "candidates": rows,
+              "chosen": pick, "in_loop_best": run["best"],
+              "rule": "least F of the robust-feasible there, else least F"}  # fmt: skip
+    return {**run, "best": best, "reselection": record}
+
+
+def _finite(v):
+    v = float(v)
+    return round(v, 4) if np.isfinite(v) else None
+
+
+def describe_reselection(record: dict) -> str:
+    """Lines on the final selection (``reselect``'s record)."""
+    lines = [f"final selection: {len(record['candidates'])} candidates on "
+             f"{record['samples']} samples of their own"]  # fmt: skip
+    for j, c in enumerate(record["candidates"]):
+        what = "best by F at the end" if not c["stage_best"] else "best of its floor set"
+        mean = "n/a" if c["mean_y_d"] is None else f"{c['mean_y_d']:.1f} mm"
+        lines.append(f"  it. {c['iteration']} ({what}): feasible {c['feasible_fraction']:.3f} "
+                     f"(lower bound {c['feasible_lower']:.3f}"
+                     f"{', robust-feasible' if c['robust_feasible'] else ''}), mean Y_d {mean}"
+                     + ("  <- kept" if j == record["chosen"] else ""))  # fmt: skip
+    return "\n".join(lines)
 
 
 def portfolio_members(cfg: dict) -> list[dict]:
