@@ -56,7 +56,14 @@ def _parse_config(spec: str):
     extra = {}
     for item in filter(None, (parts[3] if len(parts) == 4 else "").split(",")):
         key, _, value = item.partition("=")
-        extra[key] = float(value)
+        try:  # a whole number stays one (screen=32, reselect=8), the record says 32, not 32.0
+            extra[key] = int(value)
+        except ValueError:
+            try:
+                extra[key] = float(value)
+            except ValueError:
+                raise SystemExit(f"robust_study: {key}={value!r} in --config is not a "
+                                 "number") from None
     return name, parts[0], int(parts[1]), int(parts[2]), extra
 
 
