@@ -730,8 +730,9 @@ def test_the_final_selection_keeps_the_candidate_that_holds_on_fresh_samples():
             return super().__call__(designs, env)
 
     ev = Recording()
-    out = robust.reselect(run, ev, c)
+    out = robust.reselect(run, ev, c, start=between)
     rec = out["reselection"]
+    assert [r["start"] for r in rec["candidates"]] == [False, True, False]
     assert [r["iteration"] for r in rec["candidates"]] == [29, 24, 9]  # 19: the same as 24
     assert [r["robust_feasible"] for r in rec["candidates"]] == [False, True, True]
     assert rec["chosen"] == 1 and out["best"]["design"] == between.tolist()
@@ -749,6 +750,7 @@ def test_the_final_selection_keeps_the_candidate_that_holds_on_fresh_samples():
     np.testing.assert_array_equal(np.concatenate([e[0] for _, e in ev.envs]), pts)
     lines = describe_reselection(rec).splitlines()
     assert "3 candidates on 256 samples" in lines[0] and "<- kept" in lines[2]
+    assert "the start design" in lines[2] and "start" not in lines[1]
     two = robust.reselect(run, FakeEvaluator(), dict(c, reselect=2))
     assert [r["iteration"] for r in two["reselection"]["candidates"]] == [29, 24]
     # none robust-feasible there: the least F (the shortfall's penalty decides)

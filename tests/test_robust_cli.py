@@ -265,6 +265,9 @@ def test_a_final_selection_in_the_pipeline_delivers_its_pick():
     sel = rob["reselection"]
     assert sel["samples"] == 16 and 1 <= len(sel["candidates"]) <= 2
     pick = sel["candidates"][sel["chosen"]]
+    det = np.asarray(doc["deterministic"]["best"]["design"], float)  # the robust stage's start
+    in_loop = np.asarray(sel["in_loop_best"]["design"], float)
+    assert sel["candidates"][0]["start"] is bool(np.allclose(in_loop, det, rtol=0, atol=1e-4))
     assert rob["best"]["iteration"] == pick["iteration"]
     assert rob["best"]["outcome"]["floors"] == 16 and rob["best"]["feasible"] is pick[
         "robust_feasible"]  # fmt: skip

@@ -134,7 +134,7 @@ def pipeline(
             snap0 = None
             run.update(estimator_record(mcfg), engine=rob_ev.engine, start=start_record)
             if int(mcfg.get("reselect", 0)) > 0:
-                run = reselect(run, rob_ev, mcfg)
+                run = reselect(run, rob_ev, mcfg, start=rob_start)
                 echo(describe_reselection(run["reselection"]))
             done.append(run)
             echo(format_robust_history(run["history"]))
@@ -215,7 +215,7 @@ def describe_start(record: dict) -> str:
             f"({score}, the least of {record['proposals']} incumbents on the first floor set)")
 
 
-def reselect(run: dict, evaluate, cfg: dict) -> dict:
+def reselect(run: dict, evaluate, cfg: dict, start=None) -> dict:
     """The final selection (docs/robust.md "A final selection") → ``run`` with ``best`` the
     pick, on the selection's samples, and ``reselection`` (the candidates' figures, the pick,
     the in-loop best it replaced).
@@ -230,7 +230,11 @@ def reselect(run: dict, evaluate, cfg: dict) -> dict:
     validation's, nor the portfolio's) and is scored by the stage's own F
     (``SampledObjective.score``) with the count in the chance term (no softness).  The pick:
     of those robust-feasible there (L ≥ target, bands, speed floor), the one of least F;
-    with none, the least F.  Ties go to the in-loop best, then the later candidate."""
+    with none, the least F.  Ties go to the in-loop best, then the later candidate.  A
+    candidate's iteration is where its floor set ended, not where the design was found: a
+    stage best can be older, and ``start`` (the stage's start design (4, 5) [deg], when
+    given) marks the candidates that are the start itself (``"start": true``), since a
+    search that found nothing better on fresh samples hands its start back."""
     from mjx_gait import uncertainty as unc
     from mjx_gait.robust.objectives import SampledObjective
 
@@ -241,6 +245,7 @@ def reselect(run: dict, evaluate, cfg: dict) -> dict:
             break
         if all(row["design"] != c["design"] for c in cands):
             cands.append(dict(row, stage_best=True))
+    first = None if start is None else np.asarray(start, float)
     seed = floor_seed(RESELECT_STREAM, cfg["seed"])
     sel_cfg = dict(cfg, floors=n, screen=n, chance_softness=0.0, renew_every=0)
     objective = SampledObjective(evaluate, sel_cfg)
@@ -258,6 +263,9 @@ def reselect(run: dict, evaluate, cfg: dict) -> dict:
         rows.append({"iteration": int(c["iteration"]), "stage_best": c["stage_best"],
                      "in_loop_objective": c.get("objective"),
                      "objective": round(f, 4) if np.isfinite(f) else None,
+                     # the search keeps designs in float32: the start within 1e-4 deg
+                     "start": first is not None and bool(np.allclose(c["design"], first,
+                                                                     rtol=0, atol=1e-4)),
                      "robust_feasible": bool(ok[j]),
                      "feasible_fraction": round(float(est.feasible_fraction[j]), 4),
                      "feasible_lower": round(float(est.feasible_lower[j]), 4),
@@ -282,7 +290,8 @@ def describe_reselection(record: dict) -> str:
     lines = [f"final selection: {len(record['candidates'])} candidates on "
              f"{record['samples']} samples of their own"]  # fmt: skip
     for j, c in enumerate(record["candidates"]):
-        what = "best by F at the end" if not c["stage_best"] else "best of its floor set"
+        what = "best by F at the end" if not c["stage_best"] else "best when its floor set ended"
+        what += ", the start design" if c.get("start") else ""
         mean = "n/a" if c["mean_y_d"] is None else f"{c['mean_y_d']:.1f} mm"
         lines.append(f"  it. {c['iteration']} ({what}): feasible {c['feasible_fraction']:.3f} "
                      f"(lower bound {c['feasible_lower']:.3f}"
