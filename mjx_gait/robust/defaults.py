@@ -255,10 +255,10 @@ def check_estimator(cfg: dict) -> None:
                          "--no-portfolio with --estimator fosm")  # fmt: skip
     if cfg.get("portfolio") and not int(cfg.get("selection_samples", 0)) >= 1:
         raise ValueError(f"selection_samples must be >= 1, got {cfg['selection_samples']}")
-    if int(cfg.get("reselect", 0)) < 0 or int(cfg.get("reselect", 0)) != float(
-            cfg.get("reselect", 0)):  # fmt: skip
+    reselect = float(cfg.get("reselect", 0))
+    if not (reselect >= 0 and reselect == int(reselect)):
         raise ValueError(f"reselect must be a whole number >= 0, got {cfg['reselect']}")
-    if int(cfg.get("reselect", 0)) > 0:
+    if reselect > 0:
         if cfg["estimator"] != "sample":
             raise ValueError("reselect applies to the sample estimator (its floor sets give "
                              "the candidates)")  # fmt: skip

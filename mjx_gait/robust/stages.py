@@ -259,10 +259,8 @@ def reselect(run: dict, evaluate, cfg: dict, start=None) -> dict:
     pick = int(pool[np.argmin(value[pool])])  # argmin: the first of equal F
     rows = []
     for j, c in enumerate(cands):
-        f = float(value[j])
         rows.append({"iteration": int(c["iteration"]), "stage_best": c["stage_best"],
-                     "in_loop_objective": c.get("objective"),
-                     "objective": round(f, 4) if np.isfinite(f) else None,
+                     "in_loop_objective": c.get("objective"), "objective": _finite(value[j]),
                      # the search keeps designs in float32: the start within 1e-4 deg
                      "start": first is not None and bool(np.allclose(c["design"], first,
                                                                      rtol=0, atol=1e-4)),
@@ -281,6 +279,7 @@ def reselect(run: dict, evaluate, cfg: dict, start=None) -> dict:
 
 
 def _finite(v):
+    """A figure for results.json: rounded to 4 places, None where not finite (JSON has no inf)."""
     v = float(v)
     return round(v, 4) if np.isfinite(v) else None
 
