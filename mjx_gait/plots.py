@@ -295,12 +295,15 @@ def figures(doc: Mapping, com: Mapping | None = None) -> dict:
 def compared_designs(doc: Mapping) -> dict:
     """The designs a results document's figures compare: ``start`` and ``best``
     (SA), or ``deterministic`` and ``robust`` (robust run; ``robust`` only when its
-    stage found a robust-feasible design: ``results.robust_feasible_best``)."""
+    stage found a robust-feasible design: ``results.robust_feasible_best``; where it did not
+    and the delivery check delivered its best by F, that one as ``robust_best``)."""
     if doc.get("kind") == "robust":
         out = {"deterministic": doc["deterministic"]["best"]["design"]}
         rob = results.robust_feasible_best(doc)
         if rob is not None:
             out["robust"] = rob["design"]
+        elif results.final_best(doc) is not doc["deterministic"]["best"]:
+            out["robust_best"] = results.final_best(doc)["design"]
         return {k: np.asarray(v, float) for k, v in out.items()}
     return {
         "start": np.asarray(doc["start"]["design"], float),
@@ -325,7 +328,7 @@ def _figure_makers(doc: Mapping, com: Mapping | None) -> dict:
     if rob is not None:
         for name, k in (("fig10_yd.png", "y_d"), ("fig11_xd.png", "x_d"), ("fig12_rd.png", "r_d")):
             makers[name] = lambda k=k: history_figure(rob["history"], k)
-    if "robust" in designs:
+    if robust and len(designs) > 1:  # a robust design: robust-feasible, or delivered
         for i in range(1, 5):
             makers[f"fig{12 + i:02d}_gf{i}.png"] = lambda i=i: gait_function_figure(designs, i)
         makers["fig17_knee_ankle.png"] = lambda: joints_figure(designs)

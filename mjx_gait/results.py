@@ -119,14 +119,12 @@ def _pick_design(data, where: str):
     if "schema_version" in data:
         check_results(data, where)
     if data.get("kind") == "robust" or "deterministic" in data:
-        det = _best_design(data.get("deterministic"), where, "deterministic best design")
+        _best_design(data.get("deterministic"), where, "deterministic best design")
         rob = data.get("robust")
-        if rob is None:
-            return det["design"], "deterministic best (no robust stage)"
-        rob = _best_design(rob, where, "robust best design")
-        if rob.get("feasible") is True:
-            return rob["design"], "robust best (feasible)"
-        return det["design"], "deterministic best (the robust best is not feasible)"
+        if rob is not None:
+            _best_design(rob, where, "robust best design")
+        best, what = delivered(data["deterministic"], rob)
+        return best["design"], what
     meta = data.get("meta")
     if isinstance(meta, dict) and meta.get("format") == KEYFRAMES_FORMAT:
         if "design_deg" not in meta:
@@ -298,8 +296,28 @@ def robust_feasible_best(doc) -> dict | None:
     return rob["best"] if rob and rob["best"]["feasible"] else None
 
 
+def delivered(det: dict, rob: dict | None) -> tuple[dict, str]:
+    """The rule of what a robust run delivers, on its ``deterministic`` and ``robust``
+    sections → (that ``best`` entry: design, outcome, feasible, ...; what it is, in words):
+    the robust best if it is robust-feasible; else the one the delivery check chose
+    (``robust.delivery``, docs/robust.md "The delivered design": the robust best by F where it
+    was feasible on more of the check's samples); else the deterministic best.  The one home
+    of this rule: ``final_best`` and the design files (``read_design_from``) call it."""
+    if rob is None:
+        return det["best"], "deterministic best (no robust stage)"
+    if rob["best"].get("feasible") is True:
+        return rob["best"], "robust best (feasible)"
+    check = rob.get("delivery") or {}
+    if check.get("delivered") == "robust_best":
+        frac = check["designs"]["robust_best"]["feasible_fraction"]
+        other = check["designs"]["deterministic"]["feasible_fraction"]
+        return rob["best"], (f"robust best (not robust-feasible; delivered: feasible on "
+                             f"{frac:.3f} of the check's samples, the deterministic {other:.3f})")
+    return det["best"], "deterministic best (the robust best is not feasible)"
+
+
 def final_best(doc) -> dict:
-    """The design a robust run delivers: the robust best if it is feasible, else the
-    deterministic best (its ``best`` entry: design, outcome, feasible, ...).  The one home of
-    this rule: the command, the validation, the figures and the reports call it."""
-    return robust_feasible_best(doc) or doc["deterministic"]["best"]
+    """The design a robust run delivers (``delivered``'s rule; its ``best`` entry: design,
+    outcome, feasible, ...).  The command, the validation, the figures and the reports call
+    it."""
+    return delivered(doc["deterministic"], doc.get("robust"))[0]

@@ -767,6 +767,78 @@ def test_the_final_selection_keeps_the_candidate_that_holds_on_fresh_samples():
         cfg(reselect=-1)
 
 
+def test_the_delivery_check_delivers_the_design_that_holds_on_more_samples():
+    """On FakeEvaluator: a run that ended with no robust-feasible design.  Its best by F, the
+    V between (6.0: feasible on about 99.6 % of floors), and the deterministic best, the sharp
+    V (0: about 38 %), run on the same ``delivery_samples`` draws of DELIVERY_STREAM; the run
+    delivers the one feasible on more of them, and ``results.final_best`` and a design file
+    give it.  The same fraction: the faster; a tie in both: the deterministic best; a
+    robust-feasible best, a best that is the deterministic design, or ``delivery_samples`` 0:
+    no check."""
+    from mjx_gait import results as res
+    from mjx_gait.robust.stages import describe_delivery
+
+    c = cfg(bands="none", delivery_samples=256)
+    sharp, between = _fake_design(0.0), _fake_design(6.0)
+    det = _run_record(sharp, iteration=80)
+    rob = _run_record(between, feasible=False, iteration=150)
+
+    class Recording(FakeEvaluator):
+        def __init__(self):
+            super().__init__()
+            self.envs = []
+
+        def __call__(self, designs, env):
+            self.envs.append((np.asarray(designs, float), np.asarray(env, float)))
+            return super().__call__(designs, env)
+
+    ev = Recording()
+    rec = robust.deliver(det, rob, ev, c)
+    assert rec["delivered"] == "robust_best" and rec["samples"] == 256
+    fr = {k: v["feasible_fraction"] for k, v in rec["designs"].items()}
+    assert fr["robust_best"] > 0.95 and fr["deterministic"] == pytest.approx(0.38, abs=0.07)
+    assert rec["designs"]["robust_best"]["mean_y_d"] == pytest.approx(164.0)
+    seed = robust.floor_seed(robust.DELIVERY_STREAM, c["seed"])
+    assert rec["seed"] == seed
+    assert all(np.array_equal(x, np.stack([sharp, between])) for x, _ in ev.envs)
+    np.testing.assert_array_equal(np.concatenate([e[0] for _, e in ev.envs]),
+                                  robust.error_model(c).random(256, seed))  # fmt: skip
+    doc = {"deterministic": det, "robust": dict(rob, delivery=rec)}
+    assert res.final_best(doc) is doc["robust"]["best"]
+    design, what = res._pick_design({**doc, "kind": "robust"}, "f")
+    assert design == between.tolist() and what.startswith("robust best (not robust-feasible")
+    assert "<- delivered" in describe_delivery(rec).splitlines()[2]  # the robust best's line
+    # without the record (a run before the check), the deterministic best, as before
+    assert res.final_best({"deterministic": det, "robust": rob}) is det["best"]
+    # the other way round: the robust best is the fragile one
+    back = robust.deliver(_run_record(between), _run_record(sharp, feasible=False),
+                          FakeEvaluator(), c)  # fmt: skip
+    assert back["delivered"] == "deterministic"
+    # the same reliability (both flat enough for every sample): the faster, 6.8's 153.8 mm
+    flat, flatter = _fake_design(6.8), _fake_design(6.9)
+    same = robust.deliver(_run_record(flatter), _run_record(flat, feasible=False),
+                          FakeEvaluator(), c)  # fmt: skip
+    assert same["designs"]["robust_best"]["feasible_fraction"] == pytest.approx(
+        same["designs"]["deterministic"]["feasible_fraction"])  # fmt: skip
+    assert same["delivered"] == "robust_best"
+    assert robust.deliver(_run_record(flat), _run_record(flatter, feasible=False),
+                          FakeEvaluator(), c)["delivered"] == "deterministic"  # fmt: skip
+    # a tie in both (a coefficient the fake ignores): the deterministic best
+    twin = flat.copy()
+    twin[0, 0] = 1.0
+    tie = robust.deliver(_run_record(flat), _run_record(twin, feasible=False), FakeEvaluator(), c)
+    assert tie["designs"]["robust_best"] == tie["designs"]["deterministic"]
+    assert tie["delivered"] == "deterministic"
+    ev = FakeEvaluator()
+    assert robust.deliver(det, _run_record(between), ev, c) is None  # robust-feasible
+    assert robust.deliver(det, _run_record(sharp, feasible=False), ev, c) is None
+    assert robust.deliver(det, rob, ev, dict(c, delivery_samples=0)) is None
+    assert not ev.calls
+    for bad in (-1, 2.5):
+        with pytest.raises(ValueError, match="delivery_samples must be a whole number"):
+            cfg(delivery_samples=bad)
+
+
 def test_the_portfolio_rule_and_its_members():
     from mjx_gait.robust.stages import pick_member
 

@@ -345,7 +345,10 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     """``config(uncertainty="hobby")``: the deterministic stage runs the error-free robot
     (``ErrorModel.nominal``), the robust stage the model's quasi-random samples most
     extreme first, the validation independent samples of it, of hobby x 1.5 and of its
-    floor alone, each on fresh seeds; results record the model (C, 0.2 s horizon)."""
+    floor alone, each on fresh seeds; results record the model.  A speed floor of 500 mm
+    keeps every design from robust-feasible, so the delivery check runs its best by F and
+    the deterministic best on samples of DELIVERY_STREAM before the validation (C, 0.2 s
+    horizon)."""
     import mjx_gait as mg
     from mjx_gait import errormodel as em
     from mjx_gait import robust
@@ -355,7 +358,7 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     spy = _Spy(evc)
     fosm = mg.Evaluator.from_rollout(_toy_rollout, params=hobby.parameters(), n_output_steps=10)
     cfg = robust.config(quick=True, method="sa", iterations=1, robust_iterations=1,
-                        mc_samples=4, uncertainty="hobby")  # fmt: skip
+                        mc_samples=4, uncertainty="hobby", min_y_d=500.0)  # fmt: skip
     assert robust.error_model(cfg).columns == hobby.columns
     doc, _ = robust.pipeline(spy, mg.PRESETS["mjx-sa0"], cfg, progress=False,
                              fosm_evaluate=fosm)  # fmt: skip
@@ -384,6 +387,17 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
         lo, hi = d["feasible_interval_95"]
         assert lo <= d["feasible_fraction"] <= hi and 0 <= d["standing_fraction"] <= 1
     assert "held out (floor only: hobby floor only" in robust.format_validation(v)
+    rob = doc["robust"]
+    check = rob["delivery"]
+    assert not rob["best"]["feasible"] and check["samples"] == robust.QUICK["delivery_samples"]
+    assert check["seed"] == robust.floor_seed(robust.DELIVERY_STREAM, 0)
+    i = next(j for j, e in enumerate(spy.envs) if e.ndim == 3 and e.shape[1] == 16)
+    np.testing.assert_array_equal(spy.envs[i][0], hobby.random(16, check["seed"]))
+    assert i < len(spy.envs) - 3  # before the validation
+    name = check["delivered"]
+    assert (res.final_best(doc) is rob["best"]) == (name == "robust_best")
+    assert list(v["designs"]) == ["deterministic", "robust_best"]
+    assert "delivered design: " in robust.summary(doc, {})
 
 
 @pytest.mark.parametrize(("args", "message"), [

@@ -22,7 +22,9 @@ writes the files.  The stages, with the defaults:
    deterministic incumbents without the bands, at the chance weight 100 (``FAST_MEMBER``) and
    1000 (``FIRM_MEMBER``), and ``choose_member`` keeps the fastest robust-feasible best whose
    exact 80 % lower bound on 512 samples of ``SELECTION_STREAM`` is ≥ 0.95 (docs/robust.md
-   "The portfolio").
+   "The portfolio").  Where it ends with no robust-feasible design, ``deliver`` runs its best
+   by F and the deterministic best on 256 samples of ``DELIVERY_STREAM`` and the run
+   delivers the one feasible on more of them (docs/robust.md "The delivered design").
 3. The validation of both final designs on 1024 fresh floors of ``VALIDATION_STREAM``
    (common to both designs): FOSM and Monte Carlo μ/σ of every output side by side and the
    share of floors that meet every constraint, with its exact 95 % interval.
@@ -38,6 +40,7 @@ reports), ``stages`` (``pipeline``).  Every public name is re-exported here.
 from mjx_gait.robust.defaults import (
     BANDS,
     DEFAULTS,
+    DELIVERY_STREAM,
     ESTIMATORS,
     FAST_MEMBER,
     FIRM_MEMBER,
@@ -79,6 +82,8 @@ from mjx_gait.robust.report import (
 from mjx_gait.robust.stages import (
     N_INCUMBENTS,
     choose_member,
+    deliver,
+    describe_delivery,
     describe_reselection,
     pipeline,
     portfolio_members,
@@ -91,6 +96,7 @@ from mjx_gait.robust.validation import validate
 __all__ = [
     "BANDS",
     "DEFAULTS",
+    "DELIVERY_STREAM",
     "ESTIMATORS",
     "FAST_MEMBER",
     "FIRM_MEMBER",
@@ -111,6 +117,8 @@ __all__ = [
     "chance_lower",
     "check_estimator",
     "choose_member",
+    "deliver",
+    "describe_delivery",
     "complete_config",
     "config",
     "describe_reselection",

@@ -50,6 +50,12 @@ DEFAULTS = {
     # best, as before); the sample estimator only
     "reselect": 0,
     "reselect_samples": 256,
+    # the delivery check (docs/robust.md "The delivered design"): where the robust stage ends
+    # with no robust-feasible design, its best by F and the deterministic best run on
+    # delivery_samples samples of DELIVERY_STREAM, and the run delivers the one feasible on
+    # more of them, then the faster (a tie: the deterministic one).  0: no check, the
+    # deterministic one
+    "delivery_samples": 256,
     # the robust stage's estimator (docs/robust.md "Estimators"): "sample" (P floors per
     # proposal, chance constraint), "sigma" (sigma points) or "fosm" (the paper's Eq. 36)
     "estimator": "sample",
@@ -108,6 +114,7 @@ QUICK = {
     "target": 0.8,
     "confidence": 0.8,
     "selection_samples": 16,
+    "delivery_samples": 16,
 }
 #: the speed floor's penalty [objective units per mm of μ_Yd below ``min_y_d``]: one mm short
 #: costs as much as 0.1 of probability at the chance weight 1000, so the search stays above it
@@ -130,6 +137,9 @@ SELECTION_STREAM = 16004
 #: the final selection's samples (``robust.reselect``): a stream of their own, so that the
 #: candidates are not compared on the floors that chose them, nor on the validation's
 RESELECT_STREAM = 16005
+#: the delivery check's samples (``robust.deliver``): a stream of their own, so that the two
+#: designs are compared neither on the floors that chose them nor on the validation's
+DELIVERY_STREAM = 16006
 
 
 def floor_seed(stream: int, seed: int, index: int = 0) -> int:
@@ -255,6 +265,10 @@ def check_estimator(cfg: dict) -> None:
                          "--no-portfolio with --estimator fosm")  # fmt: skip
     if cfg.get("portfolio") and not int(cfg.get("selection_samples", 0)) >= 1:
         raise ValueError(f"selection_samples must be >= 1, got {cfg['selection_samples']}")
+    delivery = float(cfg.get("delivery_samples", 0))
+    if not (delivery >= 0 and delivery == int(delivery)):
+        raise ValueError(f"delivery_samples must be a whole number >= 0, got "
+                         f"{cfg['delivery_samples']}")  # fmt: skip
     reselect = float(cfg.get("reselect", 0))
     if not (reselect >= 0 and reselect == int(reselect)):
         raise ValueError(f"reselect must be a whole number >= 0, got {cfg['reselect']}")

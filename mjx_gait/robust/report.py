@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import io
 
+from mjx_gait import results as res
 from mjx_gait.tables import ROBUST_COLUMNS, format_table
 
 
@@ -154,6 +155,8 @@ def summary(doc: dict, walls: dict) -> str:
             m = port["members"][port["chosen"]]
             lines.append(f"  kept from robust stage {port['chosen'] + 1} of "
                          f"{len(port['members'])} ({describe_member(m)}; the portfolio)")
+        if not b["feasible"]:
+            lines.append("  delivered design: " + res.delivered(doc["deterministic"], rob)[1])
     engines = stage_engines(doc)
     if engines:
         lines.append("  engines: " + ", ".join(f"{k} {v}" for k, v in engines.items()))

@@ -18,6 +18,7 @@ from mjx_gait import search
 from mjx_gait.engine import Evaluator
 from mjx_gait.robust.defaults import (
     DEFAULTS,
+    DELIVERY_STREAM,
     PORTFOLIO,
     RESELECT_STREAM,
     ROBUST_STARTS,
@@ -142,6 +143,10 @@ def pipeline(
         if len(members) > 1:
             rob = choose_member(done, members, evaluate, cfg)
             echo(describe_portfolio(rob["portfolio"]))
+        delivery = deliver(det, rob, evaluate, cfg)
+        if delivery is not None:
+            rob = {**rob, "delivery": delivery}
+            echo(describe_delivery(delivery))
         walls["robust_s"] = round(time.perf_counter() - t1, 2)
     else:
         echo("deterministic SA found no feasible design: robust stage skipped (paper Fig. 1)")
@@ -278,6 +283,58 @@ def reselect(run: dict, evaluate, cfg: dict, start=None) -> dict:
     return {**run, "best": best, "reselection": record}
 
 
+def deliver(det: dict, rob: dict, evaluate, cfg: dict) -> dict | None:
+    """The delivery check (docs/robust.md "The delivered design") → its record, kept as
+    ``robust.delivery``, or None where there is nothing to choose.
+
+    A run delivers its robust best when that is robust-feasible.  Where it is not (the
+    robust stage met its chance constraint on none of its floor sets, as under ``hobby``
+    at ≥ 100 mm), the robust best by F and the deterministic best (the fastest walker at the
+    nominal floor, often the most fragile) both run on the same ``cfg["delivery_samples"]``
+    pseudo-random draws of the run's error model from ``DELIVERY_STREAM`` (seed
+    ``cfg["seed"]``: neither the optimizer's floors nor the validation's), and the run
+    delivers the one feasible on more of them (the constraint first), then the one of larger
+    mean Y_d there (the speed second).  A tie delivers the deterministic best (the paper's
+    Fig. 1 rule).  None: the robust best is
+    robust-feasible, or is the deterministic design, or ``delivery_samples`` is 0."""
+    from mjx_gait import uncertainty as unc
+
+    n = int(cfg.get("delivery_samples", 0))
+    best = rob["best"]
+    if n <= 0 or best["feasible"] or best["design"] == det["best"]["design"]:
+        return None
+    names = ("deterministic", "robust_best")
+    x = np.stack([np.asarray(det["best"]["design"], float), np.asarray(best["design"], float)])
+    seed = floor_seed(DELIVERY_STREAM, cfg["seed"])
+    est = unc.sample_estimate(x, error_model(cfg).random(n, seed), evaluator=evaluate,
+                              confidence=float(cfg["confidence"]), chunk=unc.MC_CHUNK,
+                              method="monte-carlo")  # fmt: skip
+    frac = np.asarray(est.feasible_fraction, float)
+    designs = {name: {"feasible_fraction": round(float(frac[j]), 4),
+                      "standing_fraction": round(float(est.standing_fraction[j]), 4),
+                      "mean_y_d": _finite(est.mean.y_d[j])}
+               for j, name in enumerate(names)}  # fmt: skip
+    mean = np.nan_to_num(np.asarray(est.mean.y_d, float), nan=-np.inf)
+    chosen = names[int((frac[1], mean[1]) > (frac[0], mean[0]))]
+    return {"samples": n, "seed": seed, "stream": DELIVERY_STREAM, "designs": designs,
+            "delivered": chosen, "rule": "the one feasible on more samples, then the faster; "
+                                         "a tie: the deterministic best"}  # fmt: skip
+
+
+def describe_delivery(record: dict) -> str:
+    """Lines on the delivery check (``deliver``'s record)."""
+    what = {"deterministic": "the deterministic best",
+            "robust_best": "the robust best by F (not robust-feasible)"}  # fmt: skip
+    lines = [f"delivery check: no robust-feasible design; both run on {record['samples']} "
+             "samples of their own"]  # fmt: skip
+    for name, d in record["designs"].items():
+        mean = "n/a" if d["mean_y_d"] is None else f"{d['mean_y_d']:.1f} mm"
+        lines.append(f"  {what[name]}: feasible {d['feasible_fraction']:.3f}, standing "
+                     f"{d['standing_fraction']:.3f}, mean Y_d {mean}"
+                     + ("  <- delivered" if name == record["delivered"] else ""))  # fmt: skip
+    return "\n".join(lines)
+
+
 def _finite(v):
     """A figure for results.json: rounded to 4 places, None where not finite (JSON has no inf)."""
     v = float(v)
@@ -403,7 +460,8 @@ def validated_designs(doc: dict) -> dict:
     best, and the robust best where ``results.robust_feasible_best`` gives one; where a robust
     stage ran and found nothing robust-feasible, its best by F as ``robust_best`` (unless it
     is the deterministic design), so that the run still says on fresh samples how far the
-    search got (the delivered design, ``results.final_best``, stays the deterministic one)."""
+    search got (the delivered design, ``results.final_best``, is then the one of the two
+    that ``deliver`` chose on samples of its own)."""
     rob = res.robust_feasible_best(doc)
     det = {"deterministic": doc["deterministic"]["best"]["design"]}
     if rob is not None:
