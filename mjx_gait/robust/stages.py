@@ -295,8 +295,8 @@ def deliver(det: dict, rob: dict, evaluate, cfg: dict) -> dict | None:
     ``cfg["seed"]``: neither the optimizer's floors nor the validation's), and the run
     delivers the one feasible on more of them (the constraint first), then the one of larger
     mean Y_d there (the speed second).  A tie delivers the deterministic best (the paper's
-    Fig. 1 rule).  None: the robust best is
-    robust-feasible, or is the deterministic design, or ``delivery_samples`` is 0."""
+    Fig. 1 rule).  None: the robust best is robust-feasible, or is the deterministic design,
+    or ``delivery_samples`` is 0."""
     from mjx_gait import uncertainty as unc
 
     n = int(cfg.get("delivery_samples", 0))
