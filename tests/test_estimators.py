@@ -636,6 +636,18 @@ def test_a_robust_start_whose_candidates_all_score_inf_is_the_deterministic_best
     assert rec["iteration"] == 20 and rec["objective"] is None
 
 
+class RecordingEvaluator(FakeEvaluator):
+    """FakeEvaluator that also keeps every (designs, env) it is given."""
+
+    def __init__(self):
+        super().__init__()
+        self.envs = []
+
+    def __call__(self, designs, env):
+        self.envs.append((np.asarray(designs, float), np.asarray(env, float)))
+        return super().__call__(designs, env)
+
+
 def _run_record(design, feasible=True, iteration=7):
     """A robust stage's record as ``choose_member`` reads it (its best)."""
     d = np.asarray(design, float)
@@ -662,14 +674,7 @@ def test_the_portfolio_keeps_the_fastest_design_that_holds_on_its_selection_samp
                {"robust_start": "best", "bands": "none"}]  # fmt: skip
     runs = [_run_record(_fake_design(6.9)), _run_record(_fake_design(0.0)),
             _run_record(_fake_design(6.0))]  # fmt: skip
-    class Recording(FakeEvaluator):
-        envs = []
-
-        def __call__(self, designs, env):
-            self.envs.append(np.asarray(env, float))
-            return super().__call__(designs, env)
-
-    ev = Recording()
+    ev = RecordingEvaluator()
     rec = robust.choose_member(runs, members, ev, c)
     port = rec["portfolio"]
     assert port["chosen"] == 2 and rec["best"] == runs[2]["best"]
@@ -684,7 +689,7 @@ def test_the_portfolio_keeps_the_fastest_design_that_holds_on_its_selection_samp
     # one call, the 512 draws of SELECTION_STREAM at the run's seed, common to the designs
     seed = robust.floor_seed(robust.SELECTION_STREAM, c["seed"])
     assert port["selection_seed"] == seed
-    np.testing.assert_array_equal(np.concatenate(ev.envs, axis=1)[0],
+    np.testing.assert_array_equal(np.concatenate([e for _, e in ev.envs], axis=1)[0],
                                   robust.error_model(c).random(512, seed))  # fmt: skip
     assert all(n == 3 for n, _ in ev.calls)
     # without the one between, the flat V: the sharp one's speed does not buy it in
@@ -720,16 +725,7 @@ def test_the_final_selection_keeps_the_candidate_that_holds_on_fresh_samples():
                           {"iteration": 19, "design": between.tolist(), "objective": -160.0},
                           {"iteration": 24, "design": between.tolist(), "objective": -161.0}]
 
-    class Recording(FakeEvaluator):
-        def __init__(self):
-            super().__init__()
-            self.envs = []
-
-        def __call__(self, designs, env):
-            self.envs.append((np.asarray(designs, float), np.asarray(env, float)))
-            return super().__call__(designs, env)
-
-    ev = Recording()
+    ev = RecordingEvaluator()
     out = robust.reselect(run, ev, c, start=between)
     rec = out["reselection"]
     assert [r["start"] for r in rec["candidates"]] == [False, True, False]
@@ -783,16 +779,7 @@ def test_the_delivery_check_delivers_the_design_that_holds_on_more_samples():
     det = _run_record(sharp, iteration=80)
     rob = _run_record(between, feasible=False, iteration=150)
 
-    class Recording(FakeEvaluator):
-        def __init__(self):
-            super().__init__()
-            self.envs = []
-
-        def __call__(self, designs, env):
-            self.envs.append((np.asarray(designs, float), np.asarray(env, float)))
-            return super().__call__(designs, env)
-
-    ev = Recording()
+    ev = RecordingEvaluator()
     rec = robust.deliver(det, rob, ev, c)
     assert rec["delivered"] == "robust_best" and rec["samples"] == 256
     fr = {k: v["feasible_fraction"] for k, v in rec["designs"].items()}
