@@ -24,6 +24,8 @@ def main(argv=None) -> int:
     p.add_argument("runs", nargs="+", help="robust run folders (each with results.json)")
     p.add_argument("--samples", type=int, default=256, help="delivery samples (default 256)")
     args = p.parse_args(argv)
+    if args.samples < 1:
+        p.error(f"--samples must be >= 1, got {args.samples}")
     from mjx_gait import results as res
     from mjx_gait import robust
     from mjx_gait.evaluator import make_evaluator
@@ -34,6 +36,9 @@ def main(argv=None) -> int:
         except ValueError as exc:
             print(f"delivery_check.py: {exc}", file=sys.stderr)
             return 2
+        if doc.get("robust") is None:
+            print(f"{run}: nothing to check (no robust stage)")
+            continue
         cfg = dict(doc["config"], delivery_samples=args.samples)
         model = robust.error_model(cfg)
         ev = make_evaluator(engine="c", params=model.parameters())

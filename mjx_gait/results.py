@@ -307,13 +307,17 @@ def delivered(det: dict, rob: dict | None) -> tuple[dict, str]:
         return det["best"], "deterministic best (no robust stage)"
     if rob["best"].get("feasible") is True:
         return rob["best"], "robust best (feasible)"
-    check = rob.get("delivery") or {}
-    if check.get("delivered") == "robust_best":
-        frac = check["designs"]["robust_best"]["feasible_fraction"]
-        other = check["designs"]["deterministic"]["feasible_fraction"]
+    check = rob.get("delivery")
+    if not check:  # a run before the check, or one with delivery_samples 0
+        return det["best"], "deterministic best (the robust best is not feasible)"
+    figs = {k: v["feasible_fraction"] for k, v in check["designs"].items()}
+    if check["delivered"] == "robust_best":
         return rob["best"], (f"robust best (not robust-feasible; delivered: feasible on "
-                             f"{frac:.3f} of the check's samples, the deterministic {other:.3f})")
-    return det["best"], "deterministic best (the robust best is not feasible)"
+                             f"{figs['robust_best']:.3f} of the check's samples, the "
+                             f"deterministic {figs['deterministic']:.3f})")
+    return det["best"], (f"deterministic best (the robust best is not feasible; delivered: "
+                         f"feasible on {figs['deterministic']:.3f} of the check's samples, the "
+                         f"robust best {figs['robust_best']:.3f})")
 
 
 def final_best(doc) -> dict:

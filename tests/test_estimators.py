@@ -801,6 +801,11 @@ def test_the_delivery_check_delivers_the_design_that_holds_on_more_samples():
     back = robust.deliver(_run_record(between), _run_record(sharp, feasible=False),
                           FakeEvaluator(), c)  # fmt: skip
     assert back["delivered"] == "deterministic"
+    back_doc = {"kind": "robust", "deterministic": _run_record(between),
+                "robust": dict(_run_record(sharp, feasible=False), delivery=back)}  # fmt: skip
+    design, what = res._pick_design(back_doc, "f")
+    assert design == between.tolist() and what.startswith("deterministic best (")
+    assert "delivered: feasible on" in what
     # the same reliability (both flat enough for every sample): the faster, 6.8's 153.8 mm
     flat, flatter = _fake_design(6.8), _fake_design(6.9)
     same = robust.deliver(_run_record(flatter), _run_record(flat, feasible=False),
