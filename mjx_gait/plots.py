@@ -300,10 +300,11 @@ def compared_designs(doc: Mapping) -> dict:
     if doc.get("kind") == "robust":
         out = {"deterministic": doc["deterministic"]["best"]["design"]}
         rob = results.robust_feasible_best(doc)
+        given = results.final_best(doc)
         if rob is not None:
             out["robust"] = rob["design"]
-        elif results.final_best(doc) is not doc["deterministic"]["best"]:
-            out["robust_best"] = results.final_best(doc)["design"]
+        elif given is not doc["deterministic"]["best"]:
+            out["robust_best"] = given["design"]
         return {k: np.asarray(v, float) for k, v in out.items()}
     return {
         "start": np.asarray(doc["start"]["design"], float),

@@ -300,9 +300,10 @@ def delivered(det: dict, rob: dict | None) -> tuple[dict, str]:
     """The rule of what a robust run delivers, on its ``deterministic`` and ``robust``
     sections → (that ``best`` entry: design, outcome, feasible, ...; what it is, in words):
     the robust best if it is robust-feasible; else the one the delivery check chose
-    (``robust.delivery``, docs/robust.md "The delivered design": the robust best by F where it
-    was feasible on more of the check's samples); else the deterministic best.  The one home
-    of this rule: ``final_best`` and the design files (``read_design_from``) call it."""
+    (``robust.delivery``, docs/robust.md "The delivered design": feasible on more of the
+    check's samples, then the faster); else (no check recorded) the deterministic best.  The
+    one home of this rule: ``final_best`` and the design files (``read_design_from``) call
+    it."""
     if rob is None:
         return det["best"], "deterministic best (no robust stage)"
     if rob["best"].get("feasible") is True:
