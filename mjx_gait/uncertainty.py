@@ -390,7 +390,8 @@ class Estimate(NamedTuple):
       weights: (P,) their weights (1/P for a sample).
       values: (B, P) each output at every point; n_s: (B, P).
       method: "monte-carlo" (``monte_carlo``), "sample" (``sample_estimate``),
-        "sigma-ut" or "sigma-gh" (``sigma_point_estimate``), or what the caller of
+        "sigma-ut" or "sigma-gh" (``sigma_point_estimate``), "sigma-cd" (``central_from``:
+        ``feasible_fraction`` the Gaussian chance, ``weights`` equal), or what the caller of
         ``estimate_from`` named it.
     """
 
@@ -438,7 +439,9 @@ def sigma_points(mean, sigma, rule: str = "ut") -> tuple[np.ndarray, np.ndarray]
     with κ = max(3 − n, 0), weights κ/(n + κ) and 1/(2(n + κ))) or degree 5 per axis
     (``"gh"``: the 3ⁿ tensor grid of 3-point Gauss–Hermite, nodes 0, ±√3 σ_j with
     weights 2/3, 1/6, 1/6).  Returns ``(points (P, n), weights (P,))``, weights summing to 1.
-    For one parameter both are the same 3 points."""
+    For one parameter both are the same 3 points.  ``"cd"``: central differences, the
+    2n + 1 points mean, mean ± σ_j e_j (one σ along each axis), for ``central_from``; the
+    weights returned (equal) serve only the standing fraction."""
     mean, sigma = np.asarray(mean, float).reshape(-1), np.asarray(sigma, float).reshape(-1)
     n = mean.size
     if rule == "ut":
@@ -454,7 +457,11 @@ def sigma_points(mean, sigma, rule: str = "ut") -> tuple[np.ndarray, np.ndarray]
         grid = np.stack(np.meshgrid(*[nodes] * n, indexing="ij"), -1).reshape(-1, n)
         wg = np.prod(np.stack(np.meshgrid(*[w1] * n, indexing="ij"), -1).reshape(-1, n), 1)
         return mean + grid * sigma, wg
-    raise ValueError(f"rule must be 'ut' or 'gh', got {rule!r}")
+    if rule == "cd":
+        eye = np.diag(sigma)
+        pts = np.concatenate([mean[None], mean + eye, mean - eye])
+        return pts, np.full(2 * n + 1, 1.0 / (2 * n + 1))
+    raise ValueError(f"rule must be 'ut', 'gh' or 'cd', got {rule!r}")
 
 
 def estimate_from(out, points, weights, n_steps: int, *, confidence: float = CONFIDENCE,
@@ -489,6 +496,65 @@ def estimate_from(out, points, weights, n_steps: int, *, confidence: float = CON
         mean=mean, std=std, standing_fraction=standing.astype(float) @ w,
         feasible_fraction=frac, feasible_lower=np.asarray(lower, float), n=p, points=pts,
         weights=w, values=vals, n_s=n_s, method=method,
+    )  # fmt: skip
+
+
+def _two_sided(mean, std, limit):
+    """P(|u| ≤ limit) for u ~ N(mean, std²) (std 0: 1 or 0)."""
+    from scipy.special import ndtr
+
+    s = np.maximum(np.asarray(std, float), 1e-12)
+    return ndtr((limit - mean) / s) - ndtr((-limit - mean) / s)
+
+
+def central_from(out, points, n_steps: int, *, method: str = "sigma-cd") -> Estimate:
+    """The central-difference estimate (docs/robust.md "A central-difference chance") from
+    outcomes with (B, 2n + 1) leaves on ``sigma_points(..., "cd")``: point 0 the mean, then
+    mean + σ_j e_j, then mean − σ_j e_j.
+
+    Per output and axis j, d1_j = (f⁺_j − f⁻_j)/2 and d2_j = (f⁺_j + f⁻_j)/2 − f₀ (the
+    first and second differences at one σ); mean = f₀ and var = Σ d1_j² + Σ d2_j².  The
+    first-order part is FOSM with secants one σ wide (it sees the V of the heading in the
+    friction that FOSM's tangent at the tip misses, docs/robust.md "Estimators"); the
+    second-order part guards against a V at the mean, where d1 = 0 (on |u|: var σ² against
+    the true (1 − 2/π)σ²).  A quadratic's exact moments would add Σ d2_j to the mean and
+    Σ d2_j² once more to the variance; measured under ``hobby`` (34 axes) the summed d2
+    of rollouts is mostly the contact dynamics' roughness, and those terms moved the mean
+    heading of a gait feasible on 0.86 of samples by 7°, so they are left out.  The
+    feasible fraction is the Gaussian chance
+    P(|X_d| ≤ 30 mm) · P(|R_d| ≤ 5°) · P(Z_h ≥ 200 mm) under N(mean, var) of each output,
+    times the fraction of the points that stand; it is its own "bound" (the points are not
+    a random sample).  Smooth in every output, so F has no sample noise; its error is the
+    model's: a response far from quadratic over ±1 σ, or outputs that are not independent."""
+    from scipy.special import ndtr
+
+    pts = np.asarray(points, float)
+    vals = Outputs(*(np.asarray(getattr(out, k), dtype=float) for k in OUTPUTS))
+    b, p = vals.y_d.shape
+    n = (p - 1) // 2
+    if p != 2 * n + 1 or n < 1:
+        raise ValueError(f"central_from needs 2n + 1 points with n >= 1, got {p}")
+    n_s = np.asarray(out.n_s)
+    standing = (n_s == n_steps).astype(float)
+
+    def moments(v):
+        f0, fp, fm = v[:, :1], v[:, 1 : n + 1], v[:, n + 1 :]
+        d1, d2 = (fp - fm) / 2, (fp + fm) / 2 - f0
+        return f0[:, 0], np.sqrt((d1**2).sum(1) + (d2**2).sum(1))
+
+    pairs = [moments(v) for v in vals]
+    mean = Outputs(*(m for m, _ in pairs))
+    std = Outputs(*(s for _, s in pairs))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        chance = (_two_sided(mean.x_d, std.x_d, obj.X_LIMIT_MM)
+                  * _two_sided(mean.r_d, std.r_d, obj.R_LIMIT_DEG)
+                  * ndtr((mean.z_h - obj.Z_MIN_MM) / np.maximum(std.z_h, 1e-12))
+                  * standing.mean(axis=1))  # fmt: skip
+    chance = np.where(np.isfinite(chance), chance, 0.0)
+    w = np.full(p, 1.0 / p)
+    return Estimate(
+        mean=mean, std=std, standing_fraction=standing @ w, feasible_fraction=chance,
+        feasible_lower=chance, n=p, points=pts, weights=w, values=vals, n_s=n_s, method=method,
     )  # fmt: skip
 
 
@@ -563,9 +629,12 @@ def monte_carlo(
 def sigma_point_estimate(designs, mean=None, sigma=None, rule: str = "ut", *,
                          evaluator: Evaluator | None = None) -> Estimate:  # fmt: skip
     """``sigma_points`` of N(mean, diag σ²) (defaults as ``fosm``) for every design in
-    one evaluator call → ``Estimate`` with quadrature-weighted moments."""
+    one evaluator call → ``Estimate`` with quadrature-weighted moments (``"cd"``: the
+    central-difference moments and Gaussian chance of ``central_from``)."""
     ev = evaluator or default_evaluator()
     u, s = mean_and_sigma(ev, mean, sigma)
     pts, w = sigma_points(u, s, rule)
     out = jax.tree_util.tree_map(np.asarray, ev(designs, pts[None]))
+    if rule == "cd":
+        return central_from(out, pts, ev.n_output_steps)
     return estimate_from(out, pts, w, ev.n_output_steps, method=f"sigma-{rule}")

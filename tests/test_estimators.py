@@ -83,6 +83,77 @@ def test_a_v_shaped_response_sigma_points_give_the_quadratures_values():
         assert est.feasible_fraction[0] == pytest.approx(2 / 3)  # only the centre is feasible
 
 
+def _two_sided(mean, std, limit):
+    return norm.cdf((limit - mean) / std) - norm.cdf((-limit - mean) / std)
+
+
+def test_central_differences_on_a_linear_model_give_fosms_moments_and_the_gaussian_chance():
+    """Three axes; R_d and X_d linear in disjoint ones: the cd estimate's mean and std are
+    the exact ones, its chance the product of the two Gaussian probabilities, and that
+    chance is what a large quasi-random sample of the same model counts."""
+    mean, sigma = np.array([0.1, 0.1, 1.0]), np.array([0.01, 0.02, 0.1])
+    a = np.array([300.0, -100.0, 0.0])  # deg per unit of each axis
+    b = np.array([0.0, 0.0, 150.0])  # mm per unit
+
+    def model(u):
+        p = len(u)
+        return Out(y_d=np.full((1, p), 120.0), x_d=(8.0 + (u - mean) @ b)[None],
+                   r_d=(1.5 + (u - mean) @ a)[None], z_h=np.full((1, p), 215.0),
+                   n_s=np.full((1, p), N))  # fmt: skip
+
+    pts, _ = unc.sigma_points(mean, sigma, "cd")
+    assert pts.shape == (7, 3)
+    np.testing.assert_array_equal(pts[0], mean)
+    np.testing.assert_allclose(pts[1:4] - mean, np.diag(sigma), atol=1e-15)
+    np.testing.assert_allclose(pts[4:] - mean, -np.diag(sigma), atol=1e-15)
+    est = unc.central_from(model(pts), pts, N)
+    s_r, s_x = np.linalg.norm(a * sigma), np.linalg.norm(b * sigma)
+    assert est.mean.r_d[0] == pytest.approx(1.5) and est.std.r_d[0] == pytest.approx(s_r)
+    assert est.mean.x_d[0] == pytest.approx(8.0) and est.std.x_d[0] == pytest.approx(s_x)
+    want = _two_sided(1.5, s_r, 5.0) * _two_sided(8.0, s_x, 30.0)
+    assert 0.3 < want < 0.95  # both limits in play
+    assert est.feasible_fraction[0] == pytest.approx(want, rel=1e-9)
+    assert est.feasible_lower[0] == est.feasible_fraction[0] and est.method == "sigma-cd"
+    u = unc.sample_parameters(20000, mean, sigma, 3, None)
+    counted = unc.estimate_from(model(u), u, None, N).feasible_fraction[0]
+    assert counted == pytest.approx(want, abs=0.01)
+
+
+def test_central_differences_see_a_v_at_the_mean_and_count_falls():
+    """FakeEvaluator's heading is a V in the friction with its tip at the mean, where FOSM's
+    σ is 0.  The cd estimate's second difference gives it the std kσ, and the chance
+    2Φ(5/(kσ)) − 1, which is the exact feasible probability of the V (|u| ≤ 5/k); a sample
+    counts the same.  A point that falls scales the chance by the share that stands."""
+    c = cfg(estimator="sigma", sigma_rule="cd", bands="none")
+    f = robust.SampledObjective(FakeEvaluator(), c)
+    assert len(f.points) == 5  # the floor's two parameters: 2·2 + 1
+    d = np.zeros((2, 4, 5))
+    d[:, 1, 0], d[:, 2, 0] = 3.0, 36.0  # walks on every point
+    d[1, 2, 0] = 5.0  # falls above friction 0.105: on the +σ friction point
+    e = f.estimate(d)[0]
+    k = 1000.0 * (1 - 0.95 * 3.0 / 6.9)
+    exact = 2 * norm.cdf(5.0 / (k * SIG)) - 1
+    assert 0.2 < exact < 0.9
+    assert e.std.r_d[0] == pytest.approx(k * SIG) and e.mean.r_d[0] == 0.0
+    assert e.feasible_fraction[0] == pytest.approx(exact, rel=1e-9)
+    u = unc.qmc_floors(4096, [U0, 0.1], [SIG, SIG], seed=3, params=FLOOR)
+    counted = unc.estimate_from(FakeEvaluator()(d[:1], u[None]), u, None, N)
+    assert counted.feasible_fraction[0] == pytest.approx(exact, abs=0.01)
+    via = unc.sigma_point_estimate(d, [U0, 0.1], [SIG, SIG], "cd", evaluator=FakeEvaluator())
+    np.testing.assert_array_equal(via.feasible_fraction, e.feasible_fraction)
+    assert e.standing_fraction[1] == pytest.approx(4 / 5)
+    assert e.feasible_fraction[1] == pytest.approx(exact * 4 / 5, rel=1e-9)
+    # F: the chance's shortfall at the chance weight, no sample noise, softness ignored
+    ev = f(d[:1])
+    assert ev.value[0] == pytest.approx(-(200 - 9.0) + 500 * (0.9 - exact))
+    soft = robust.SampledObjective(FakeEvaluator(), dict(c, chance_softness=0.1))
+    assert soft(d[:1]).value[0] == ev.value[0]
+    assert robust.estimator_record(c)["floors"] == 5
+    assert robust.estimator_record(c)["sigma_rule"] == "cd"
+    with pytest.raises(ValueError, match="sigma_rule must be one of ut, gh, cd"):
+        cfg(estimator="sigma", sigma_rule="xx")
+
+
 def test_a_linear_model_all_three_estimators_agree():
     a, b = 300.0, -40.0  # mm per unit friction, per unit restitution
     mean, sigma = np.array([U0, 0.1]), np.array([SIG, 2 * SIG])

@@ -143,6 +143,7 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
         (["--target", "1.5"], "argument --target: must be in (0, 1), got 1.5"),
         (["--floors", "1"], "need floors >= 2"),
         (["--estimator", "mc"], "argument --estimator: invalid choice"),
+        (["--sigma-rule", "cdx"], "argument --sigma-rule: invalid choice"),
         (["--band-sigmas", "0"], "argument --band-sigmas: must be > 0, got 0"),
         (["--estimator", "fosm", "--band-sigmas", "2"],
          "band_sigmas applies to the sample and sigma estimators"),
@@ -201,6 +202,24 @@ def test_the_speed_floor_and_the_screen_reach_the_config():
     assert "reselect" not in plain and robust.config(**plain)["reselect"] == 0  # off
     rc = robust.robust_config(robust.config(**plain))
     assert (rc["step_start"], rc["t_start"]) == robust.ROBUST_STEPS["sample"][:1] + (10.0,)
+
+
+def test_the_sigma_rule_reaches_the_config():
+    """``--sigma-rule cd`` (central differences) is a config entry: given, it reaches the
+    config and the robust record with its 2n + 1 points; not given, the unscented
+    transform."""
+    from mjx_gait import robust
+    from mjx_gait.cli import given_options
+    from mjx_gait.cli import robust as cli
+
+    args = cli.parse_args(["--estimator", "sigma", "--sigma-rule", "cd", "--uncertainty",
+                           "hobby", "--out", "x"])  # fmt: skip
+    cfg = robust.config(**given_options(args, cli.ROBUST_OPTIONS))
+    assert cfg["sigma_rule"] == "cd"
+    rec = robust.estimator_record(cfg)
+    assert rec["sigma_rule"] == "cd" and rec["floors"] == 2 * robust.error_model(cfg).D + 1
+    plain = given_options(cli.parse_args(["--out", "x"]), cli.ROBUST_OPTIONS)
+    assert "sigma_rule" not in plain and robust.config(**plain)["sigma_rule"] == "ut"
 
 
 def _toy_rollout(design, u):

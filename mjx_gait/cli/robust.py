@@ -72,6 +72,7 @@ ROBUST_OPTIONS = CONFIG_OPTIONS + EXTENSION_OPTIONS + (
     "confidence", "uncertainty", "held_out_scale", "bands", "chance_weight", "robust_method",
     "robust_start", "band_sigmas", "portfolio", "selection_samples", "min_y_d", "screen",
     "chance_softness", "robust_t_start", "robust_step_start", "reselect", "reselect_samples",
+    "sigma_rule",
 )  # fmt: skip
 
 
@@ -128,6 +129,13 @@ def parse_args(argv):
         "--estimator", choices=("sample", "sigma", "fosm"), default=None,
         help="the robust stage's spread estimator: sample (P floors per proposal, chance "
         "constraint; default), sigma (sigma points) or fosm (the paper's Eq. 36)",
+    )  # fmt: skip
+    p.add_argument(
+        "--sigma-rule", choices=robust.SIGMA_RULES, default=None,
+        help="the points of --estimator sigma: ut (the unscented transform, 2n + 1 points), gh "
+        "(the 3^n Gauss-Hermite grid) or cd (2n + 1 points at one sigma along each axis, "
+        "and a Gaussian chance from their central differences; docs/robust.md) (default "
+        f"{robust.DEFAULTS['sigma_rule']})",
     )  # fmt: skip
     p.add_argument(
         "--floors", type=positive_int, default=None,

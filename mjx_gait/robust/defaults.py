@@ -11,6 +11,7 @@ from mjx_gait import search
 from mjx_gait.objective import K_SIGMA
 from mjx_gait.settings import RUN_DEFAULTS
 
+SIGMA_RULES = ("ut", "gh", "cd")  #: sigma_points' rules (docs/robust.md "Estimators")
 ESTIMATORS = ("sample", "sigma", "fosm")  #: the robust stage's estimators (docs/robust.md)
 BANDS = ("3sigma", "none")  #: the robust stage's 3σ bands: the paper's, or none
 #: where the robust stage starts (``robust.robust_start``): the deterministic best (the
@@ -81,7 +82,7 @@ DEFAULTS = {
     # sampled estimators only: FOSM's constraints are the bands)
     "bands": "3sigma",
     "band_sigmas": K_SIGMA,  # k of the sampled estimators' bands (|μ| + kσ): the paper's 3
-    "sigma_rule": "ut",  # sigma points: "ut" (2n + 1) or "gh" (3^n)
+    "sigma_rule": "ut",  # sigma points: "ut" (2n + 1), "gh" (3^n) or "cd" (2n + 1 at ±1σ)
     "mc_samples": 1024,  # validation floors, from a stream no choice ever saw
     "mc_seed": 2024,  # seed of the validation floors (common to both designs)
     # the error model (mjx_gait.errormodel, docs/real-robot.md): a preset ("paper": the
@@ -303,8 +304,9 @@ def check_estimator(cfg: dict) -> None:
                          f"width), got {step}")  # fmt: skip
     if not float(cfg.get("robust_t_start", 1.0)) > 0:
         raise ValueError(f"robust_t_start must be > 0, got {cfg['robust_t_start']}")
-    if cfg["sigma_rule"] not in ("ut", "gh"):
-        raise ValueError(f"sigma_rule must be 'ut' or 'gh', got {cfg['sigma_rule']!r}")
+    if cfg["sigma_rule"] not in SIGMA_RULES:
+        raise ValueError(f"sigma_rule must be one of {', '.join(SIGMA_RULES)}, got "
+                         f"{cfg['sigma_rule']!r}")  # fmt: skip
     if cfg["estimator"] == "sample":
         p, c, t = int(cfg["floors"]), float(cfg["confidence"]), float(cfg["target"])
         if p < 2 or int(cfg["screen"]) < 1:

@@ -91,7 +91,10 @@ class SampledObjective:
     scored on the screen's floors only (its F carries the shortfall penalty) and is not
     robust-feasible.
     ``estimator="sigma"``: the fixed ``sigma_points`` (``sigma_rule`` "ut": 2n + 1, "gh": 3ⁿ);
-    L is the weighted feasible fraction (the points are not a random sample).
+    L is the weighted feasible fraction (the points are not a random sample).  ``"cd"``
+    (docs/robust.md "A central-difference chance"): the 2n + 1 points mean ± σ_j e_j, and L
+    the Gaussian chance of ``uncertainty.central_from`` (smooth already:
+    ``chance_softness`` does not apply).
     """
 
     def __init__(self, evaluate, cfg: dict):
@@ -115,6 +118,7 @@ class SampledObjective:
         self.screen = min(int(cfg["screen"]), self.n_floors)  # 0 < screen: checked in config
         self.n = evaluate.n_output_steps
         self.stage, self.weights = None, None
+        self.rule = cfg.get("sigma_rule", "ut") if self.estimator == "sigma" else None
         if self.estimator == "sigma":
             self.points, self.weights = unc.sigma_points(self.mean, self.sigma, cfg["sigma_rule"])
             self.n_floors = len(self.points)
@@ -155,6 +159,8 @@ class SampledObjective:
         d = np.asarray(designs, float)
         if self.estimator == "sigma":
             out = jax.tree_util.tree_map(np.asarray, self.ev(d, self.points[None]))
+            if self.rule == "cd":
+                return [unc.central_from(out, self.points, self.n)]
             return [unc.estimate_from(out, self.points, self.weights, self.n,
                                       method="sigma")]  # fmt: skip
         first = jax.tree_util.tree_map(np.asarray, self.ev(d, self.points[None, : self.screen]))
@@ -187,7 +193,7 @@ class SampledObjective:
         """The soft L of F from an ``Estimate`` (docs/robust.md "A soft chance"): the exact
         bound of k_τ = Σ_i sigmoid(m_i / τ) of its n samples, or for sigma points the
         quadrature-weighted mean of the sigmoids; ``e.feasible_lower`` itself at τ = 0."""
-        if not self.softness:
+        if not self.softness or self.rule == "cd":  # cd: a smooth Gaussian chance already
             return e.feasible_lower
         from scipy.special import expit
 
@@ -267,7 +273,7 @@ def estimator_record(cfg: dict) -> dict:
                    band_sigmas=band_sigmas(cfg))  # fmt: skip
     elif est == "sigma":
         d = error_model(cfg).D
-        rec.update(floors=2 * d + 1 if cfg["sigma_rule"] == "ut" else 3**d,
+        rec.update(floors=3**d if cfg["sigma_rule"] == "gh" else 2 * d + 1,
                    sigma_rule=cfg["sigma_rule"],
                    target=cfg["target"], chance_weight=cfg["chance_weight"],
                    bands=cfg.get("bands", "3sigma"),
