@@ -37,6 +37,8 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     assert r["estimator"] == "sample" and r["floors"] == 8 and r["screen"] == 4
     assert len(r["floor_seeds"]) == 1  # 4 iterations: one set
     assert (r["target"], r["confidence"], r["bound"]) == (0.8, 0.8, "exact")  # reachable: 8/8
+    # no hint of what to trim where the target was met (the CLI prints the line otherwise)
+    assert ("was not met; which error must be trimmed" in proc.stdout) == (not rob["feasible"])
     # the tiny run starts from a robust-feasible design: the feasible branches below run
     assert rob["feasible"] and rob["outcome"]["floors"] == 8
     assert rob["outcome"]["feasible_lower"] == pytest.approx(0.2 ** (1 / 8), abs=1e-4)
@@ -417,6 +419,15 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     assert (res.final_best(doc) is rob["best"]) == (name == "robust_best")
     assert list(v["designs"]) == ["deterministic", "robust_best"]
     assert "delivered design: " in robust.summary(doc, {})
+    hint = robust.trim_hint(doc, "runs/h/results.json")
+    assert cfg["target"] == 0.8  # --quick's
+    assert hint == ("the target 0.8 was not met; which error must be trimmed to what for it: "
+                    "python -m mjx_gait.sensitivity --design runs/h/results.json --uncertainty "
+                    "hobby --parts tolerance --target 0.8")  # fmt: skip
+    met = {**doc, "robust": {**rob, "best": {**rob["best"], "feasible": True}}}
+    assert robust.trim_hint(met, "x") is None
+    assert robust.trim_hint({**doc, "robust": None}, "x") is None
+    assert robust.trim_hint({**doc, "config": {**doc["config"], "estimator": "fosm"}}, "x") is None
 
 
 @pytest.mark.parametrize(("args", "message"), [

@@ -322,6 +322,9 @@ def main(argv=None) -> int:
     print(robust.format_validation(doc["validation"]))
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")
+    hint = robust.trim_hint(doc, os.path.join(out_dir, "results.json"))
+    if hint:
+        print(hint)
     write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG,
                  cfg["engine"])
     if not args.no_figures and robust.error_model(cfg).floor_only:

@@ -79,6 +79,7 @@ from mjx_gait.robust.report import (
     stage_engines,
     summary,
     tables,
+    trim_hint,
 )
 from mjx_gait.robust.stages import (
     N_INCUMBENTS,
@@ -141,6 +142,7 @@ __all__ = [
     "stage_objective",
     "summary",
     "tables",
+    "trim_hint",
     "validate",
     "validated_designs",
 ]

@@ -164,6 +164,20 @@ def summary(doc: dict, walls: dict) -> str:
     return "\n".join(lines)
 
 
+def trim_hint(doc: dict, results_path: str) -> str | None:
+    """Where a run's chance-constrained robust stage ended with no robust-feasible design,
+    the one line that says how to get the plain answer of which error must be trimmed to
+    what for its target: the ``sensitivity`` command's tolerance on the run's delivered
+    design (docs/real-robot.md "Which error must be trimmed to what"); None otherwise (the
+    target met, no robust stage, or FOSM, which has no chance target)."""
+    rob, cfg = doc.get("robust"), doc["config"]
+    if not rob or rob["best"]["feasible"] or cfg.get("estimator") == "fosm":
+        return None
+    return (f"the target {cfg['target']:g} was not met; which error must be trimmed to what "
+            f"for it: python -m mjx_gait.sensitivity --design {results_path} --uncertainty "
+            f"{cfg.get('uncertainty') or 'paper'} --parts tolerance --target {cfg['target']:g}")
+
+
 def stage_engines(doc: dict) -> dict:
     """The engine each stage of a results document ran in ("jax": MJX, "c": C MuJoCo), as
     recorded (stage -> engine; empty for documents written before it was recorded)."""
