@@ -143,11 +143,11 @@ def test_central_differences_see_a_v_at_the_mean_and_count_falls():
     np.testing.assert_array_equal(via.feasible_fraction, e.feasible_fraction)
     assert e.standing_fraction[1] == pytest.approx(4 / 5)
     assert e.feasible_fraction[1] == pytest.approx(exact * 4 / 5, rel=1e-9)
-    # F: the chance's shortfall at the chance weight, no sample noise, softness ignored
+    # F: the chance's shortfall at the chance weight, no sample noise
     ev = f(d[:1])
     assert ev.value[0] == pytest.approx(-(200 - 9.0) + 500 * (0.9 - exact))
-    soft = robust.SampledObjective(FakeEvaluator(), dict(c, chance_softness=0.1))
-    assert soft(d[:1]).value[0] == ev.value[0]
+    with pytest.raises(ValueError, match="chance_softness does not apply to sigma_rule 'cd'"):
+        cfg(estimator="sigma", sigma_rule="cd", chance_softness=0.1)
     assert robust.estimator_record(c)["floors"] == 5
     assert robust.estimator_record(c)["sigma_rule"] == "cd"
     with pytest.raises(ValueError, match="sigma_rule must be one of ut, gh, cd"):

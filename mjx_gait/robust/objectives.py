@@ -93,8 +93,8 @@ class SampledObjective:
     ``estimator="sigma"``: the fixed ``sigma_points`` (``sigma_rule`` "ut": 2n + 1, "gh": 3ⁿ);
     L is the weighted feasible fraction (the points are not a random sample).  ``"cd"``
     (docs/robust.md "A central-difference chance"): the 2n + 1 points mean ± σ_j e_j, and L
-    the Gaussian chance of ``uncertainty.central_from`` (smooth already:
-    ``chance_softness`` does not apply).
+    the Gaussian chance of ``uncertainty.central_from`` (smooth already: the config
+    refuses a ``chance_softness`` with it).
     """
 
     def __init__(self, evaluate, cfg: dict):
@@ -193,7 +193,7 @@ class SampledObjective:
         """The soft L of F from an ``Estimate`` (docs/robust.md "A soft chance"): the exact
         bound of k_τ = Σ_i sigmoid(m_i / τ) of its n samples, or for sigma points the
         quadrature-weighted mean of the sigmoids; ``e.feasible_lower`` itself at τ = 0."""
-        if not self.softness or self.rule == "cd":  # cd: a smooth Gaussian chance already
+        if not self.softness:
             return e.feasible_lower
         from scipy.special import expit
 
