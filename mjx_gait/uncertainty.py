@@ -530,7 +530,7 @@ def central_from(out, points, n_steps: int, *, method: str = "sigma-cd") -> Esti
 
     pts = np.asarray(points, float)
     vals = Outputs(*(np.asarray(getattr(out, k), dtype=float) for k in OUTPUTS))
-    b, p = vals.y_d.shape
+    p = vals.y_d.shape[1]
     n = (p - 1) // 2
     if p != 2 * n + 1 or n < 1:
         raise ValueError(f"central_from needs 2n + 1 points with n >= 1, got {p}")

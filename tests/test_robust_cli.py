@@ -424,6 +424,11 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     assert hint == ("the target 0.8 was not met; which error must be trimmed to what for it: "
                     "python -m mjx_gait.sensitivity --design runs/h/results.json --uncertainty "
                     "hobby --parts tolerance --target 0.8")  # fmt: skip
+    from mjx_gait.cli import sensitivity as sens_cli
+
+    sens = sens_cli.parse_args(hint.split("for it: python -m mjx_gait.sensitivity ")[1].split())
+    assert (sens.design, sens.uncertainty, sens.parts, sens.target) == (
+        "runs/h/results.json", "hobby", ("tolerance",), 0.8)  # the command is one it takes
     met = {**doc, "robust": {**rob, "best": {**rob["best"], "feasible": True}}}
     assert robust.trim_hint(met, "x") is None
     assert robust.trim_hint({**doc, "robust": None}, "x") is None
