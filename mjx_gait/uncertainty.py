@@ -440,8 +440,8 @@ def sigma_points(mean, sigma, rule: str = "ut") -> tuple[np.ndarray, np.ndarray]
     (``"gh"``: the 3ⁿ tensor grid of 3-point Gauss–Hermite, nodes 0, ±√3 σ_j with
     weights 2/3, 1/6, 1/6).  Returns ``(points (P, n), weights (P,))``, weights summing to 1.
     For one parameter both are the same 3 points.  ``"cd"``: central differences, the
-    2n + 1 points mean, mean ± σ_j e_j (one σ along each axis), for ``central_from``; the
-    weights returned (equal) serve only the standing fraction."""
+    2n + 1 points mean, mean ± σ_j e_j (one σ along each axis), for ``central_from``, with
+    equal weights (those of its standing fraction; its moments are not weighted sums)."""
     mean, sigma = np.asarray(mean, float).reshape(-1), np.asarray(sigma, float).reshape(-1)
     n = mean.size
     if rule == "ut":
