@@ -757,6 +757,15 @@ def test_the_portfolio_keeps_the_fastest_design_that_holds_on_its_selection_samp
     assert [m["chosen"] for m in port["members"]] == [False, False, True]
     assert port["others"] == [runs[0], runs[1]]
     assert "<- kept" in describe_portfolio(port).splitlines()[3]
+    # a speed floor of 160 mm: the flat V (152.4 mm there) is no longer admitted, the one
+    # between (164 mm) still is; at 170 mm none is, and the largest bound (the flat V) is kept
+    rec = robust.choose_member(runs, members, FakeEvaluator(), dict(c, min_y_d=160.0))
+    port = rec["portfolio"]
+    assert [m["selection"]["admitted"] for m in port["members"]] == [False, False, True]
+    assert port["chosen"] == 2 and "mean Y_d >= 160 mm" in port["rule"]
+    rec = robust.choose_member(runs, members, FakeEvaluator(), dict(c, min_y_d=170.0))
+    assert not any(m["selection"]["admitted"] for m in rec["portfolio"]["members"])
+    assert rec["portfolio"]["chosen"] == 0
     # one call, the 512 draws of SELECTION_STREAM at the run's seed, common to the designs
     seed = robust.floor_seed(robust.SELECTION_STREAM, c["seed"])
     assert port["selection_seed"] == seed
@@ -910,6 +919,12 @@ def test_the_portfolio_rule_and_its_members():
     assert pick_member([0.90, 0.93], [150.0, 120.0], 0.95) == 1  # none: the larger bound
     assert pick_member([0.97, 0.97], [130.0, 130.0], 0.95) == 0  # ties: the first
     assert pick_member([0.97, 0.97], [np.nan, 100.0], 0.95) == 1
+    # a speed floor [mm]: the faster one below it is not admitted; none above it: the bound
+    assert pick_member([0.96, 0.99], [95.0, 120.0], 0.95, min_y_d=100.0) == 1
+    assert pick_member([0.96, 0.99], [150.0, 120.0], 0.95, min_y_d=100.0) == 0
+    assert pick_member([0.99, 0.96], [95.0, 120.0], 0.95, min_y_d=100.0) == 1
+    assert pick_member([0.99, 0.96], [95.0, 90.0], 0.95, min_y_d=100.0) == 0
+    assert pick_member([0.97, 0.99], [100.0, np.nan], 0.95, min_y_d=100.0) == 0
     first = {"robust_start": "best", "bands": "3sigma", "chance_weight": 100.0}
     fast = {**robust.FAST_MEMBER, "chance_weight": 100.0}
     assert robust.FIRM_MEMBER == {**robust.FAST_MEMBER, "chance_weight": 1000.0}

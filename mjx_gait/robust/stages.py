@@ -382,7 +382,9 @@ def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) ->
     optimizer's floor sets nor the validation's samples).  A design is *admitted* when the
     exact one-sided lower bound (Clopper–Pearson, at ``cfg["confidence"]``) of its feasible
     fraction there is ≥ ``cfg["target"]``, the chance constraint the stage itself met on its
-    own floors.  The pick: the admitted design of largest mean Y_d on the selection samples;
+    own floors, and, with a speed floor (``cfg["min_y_d"]`` > 0 [mm]), whose mean Y_d there
+    is ≥ that floor, as the stage's own robust-feasibility asks.  The pick: the admitted
+    design of largest mean Y_d on the selection samples;
     with none admitted, the one of largest lower bound; with no robust-feasible best at
     all, the first member (as a run without the portfolio).  Ties go to the earlier member.
     """
@@ -395,8 +397,10 @@ def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) ->
             for m, r in zip(members, runs, strict=True)]  # fmt: skip
     n = int(cfg["selection_samples"])
     seed = floor_seed(SELECTION_STREAM, cfg["seed"])
+    floor = float(cfg.get("min_y_d", 0.0))  # [mm]; 0: no speed floor
+    rule = "largest mean Y_d of those whose exact lower bound >= target"
     record = {"members": rows, "selection_samples": n, "selection_seed": seed,
-              "rule": "largest mean Y_d of those whose exact lower bound >= target"}  # fmt: skip
+              "rule": rule + (f" and mean Y_d >= {floor:g} mm" if floor > 0 else "")}
     pick = 0
     if feasible:
         x = np.stack([np.asarray(runs[i]["best"]["design"], float) for i in feasible])
@@ -411,9 +415,9 @@ def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) ->
                 "feasible_fraction": round(float(frac[j]), 4),
                 "feasible_lower": round(float(lower[j]), 4),
                 "mean_y_d": round(float(mean_yd[j]), 4) if np.isfinite(mean_yd[j]) else None,
-                "admitted": bool(lower[j] >= float(cfg["target"])),
+                "admitted": _admitted(lower[j], mean_yd[j], float(cfg["target"]), floor),
             }
-        pick = feasible[pick_member(lower, mean_yd, float(cfg["target"]))]
+        pick = feasible[pick_member(lower, mean_yd, float(cfg["target"]), floor)]
     record["chosen"] = pick
     for i, row in enumerate(rows):
         row["chosen"] = i == pick
@@ -421,12 +425,19 @@ def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) ->
     return {**runs[pick], "portfolio": record}
 
 
-def pick_member(lower, mean_y_d, target: float) -> int:
-    """``choose_member``'s rule on its figures → the index kept: of those with ``lower``
-    (exact lower bound of the feasible fraction) ≥ ``target``, the one of largest ``mean_y_d``
-    [mm] (NaN counts as -inf); with none, the one of largest ``lower``; ties: the first."""
+def _admitted(lower, mean_y_d, target: float, min_y_d: float = 0.0) -> bool:
+    """The portfolio's admission: the exact lower bound ``lower`` ≥ ``target`` and, with a
+    speed floor ``min_y_d`` > 0 [mm], the mean Y_d ≥ it (NaN: not admitted under a floor)."""
+    return bool(lower >= target and (min_y_d <= 0 or mean_y_d >= min_y_d))
+
+
+def pick_member(lower, mean_y_d, target: float, min_y_d: float = 0.0) -> int:
+    """``choose_member``'s rule on its figures → the index kept: of those admitted (``lower``,
+    the exact lower bound of the feasible fraction, ≥ ``target``; with ``min_y_d`` > 0 [mm],
+    ``mean_y_d`` ≥ it too), the one of largest ``mean_y_d`` [mm] (NaN counts as -inf); with
+    none, the one of largest ``lower``; ties: the first."""
     lower, mean = np.asarray(lower, float), np.asarray(mean_y_d, float)
-    admitted = [j for j in range(len(lower)) if lower[j] >= target]
+    admitted = [j for j in range(len(lower)) if _admitted(lower[j], mean[j], target, min_y_d)]
     if admitted:
         return max(admitted, key=lambda j: (np.nan_to_num(mean[j], nan=-np.inf), -j))
     return max(range(len(lower)), key=lambda j: (lower[j], -j))
