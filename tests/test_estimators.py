@@ -812,6 +812,8 @@ def test_the_final_selection_keeps_the_candidate_that_holds_on_fresh_samples():
     assert [r["iteration"] for r in rec["candidates"]] == [29, 24, 9]  # 19: the same as 24
     assert [r["robust_feasible"] for r in rec["candidates"]] == [False, True, True]
     assert rec["chosen"] == 1 and out["best"]["design"] == between.tolist()
+    assert [r["design"] for r in rec["candidates"]] == [sharp.tolist(), between.tolist(),
+                                                        flat.tolist()]  # fmt: skip
     assert out["best"]["feasible"] and out["best"]["iteration"] == 24
     assert out["best"]["objective"] == pytest.approx(-164.0)  # no shortfall: the count
     assert out["best"]["outcome"]["y_d"] == pytest.approx(164.0)

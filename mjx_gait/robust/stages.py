@@ -265,6 +265,7 @@ def reselect(run: dict, evaluate, cfg: dict, start=None) -> dict:
     rows = []
     for j, c in enumerate(cands):
         rows.append({"iteration": int(c["iteration"]), "stage_best": c["stage_best"],
+                     "design": c["design"],  # (4, 5) [deg]: any candidate can be loaded
                      "in_loop_objective": c.get("objective"), "objective": _finite(value[j]),
                      # the search keeps designs in float32: the start within 1e-4 deg
                      "start": first is not None and bool(np.allclose(c["design"], first,
