@@ -308,7 +308,7 @@ def tolerance(
     if not (s_max > 0 and points >= 2 and rounds >= 1):
         raise ValueError(f"need s_max > 0, points >= 2, rounds >= 1; got {s_max}, {points}, "
                          f"{rounds}")  # fmt: skip
-    targets = _tolerance_groups(model, groups)
+    targets = group_columns(model, groups)
     groups = tuple(targets)
     base = np.full(model.D, 1.0 if others == "nominal" else 0.0)
     U = model.unit_sample(n, seed)
@@ -387,7 +387,7 @@ MIXED_UNITS = "mixed"
 ALL = "all"
 
 
-def _tolerance_groups(model: ErrorModel, groups) -> dict[str, np.ndarray]:
+def group_columns(model: ErrorModel, groups) -> dict[str, np.ndarray]:
     """Group name → the column indices it scales: ``None`` (every varying factor),
     ``"factor"``, ``"column"`` (every varying column), or a list of factor and column names
     and ``ALL`` (every varying column together)."""
@@ -557,7 +557,7 @@ def tolerance_checks(f, model, tol, others: str, n: int, seed: int = 0, echo=Non
         if t.status != "ok" or t.scale == 0:  # nothing to check where only s = 0 held
             continue
         scale = np.full(model.D, 1.0 if others == "nominal" else 0.0)
-        scale[_tolerance_groups(model, [t.group])[t.group]] = t.scale
+        scale[group_columns(model, [t.group])[t.group]] = t.scale
         row = _fraction(f, model.random(n, seed=1_000_003 + 7919 * seed + j, scale=scale))
         out.append({"group": t.group, "scale": t.scale, **row,
                     "tolerance_interval_95": list(t.interval),

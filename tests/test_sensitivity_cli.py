@@ -14,6 +14,9 @@ from conftest import run_module
     (["--design", "mjx-ro0", "--sobol-samples", "100"], "must be a power of two >= 2, got 100"),
     (["--design", "mjx-ro0", "--target", "1.5"], "--target: must be in (0, 1)"),
     ([], "the following arguments are required: --design"),
+    (["--design", "mjx-ro0", "--tolerance-groups", "offset,nosuch"],
+     "no factor or column 'nosuch' in error model 'hobby'"),
+    (["--design", "mjx-ro0", "--tolerance-groups", " , "], "give at least one factor"),
 ])  # fmt: skip
 def test_bad_input_gets_one_line(tmp_path, args, message):
     proc = run_module("mjx_gait.sensitivity", *args, "--out", str(tmp_path / "out"))
@@ -49,3 +52,20 @@ def test_a_tiny_run_writes_the_indices_the_tolerances_and_the_figure(tmp_path):
             assert float(r["failed_scale"]) > float(r["scale"]), r
     assert (tmp_path / "sensitivity.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "Tolerance: largest sigma" in proc.stdout
+
+
+def test_tolerance_groups_limit_the_search_to_those_groups(tmp_path):
+    """``--parts tolerance --tolerance-groups offset,all``: the table has those two rows in that
+    order, and only their rollouts are run (2 samples x 5 scales a round, plus the checks)."""
+    proc = run_module(
+        "mjx_gait.sensitivity", "--design", "mjx-ro0", "--parts", "tolerance",
+        "--tolerance-groups", "offset,all", "--tolerance-samples", "2", "--check-samples", "2",
+        "--tolerance-rounds", "1", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    doc = json.loads((tmp_path / "sensitivity.json").read_text())
+    assert [g["group"] for g in doc["tolerance"]["groups"]] == ["offset", "all"]
+    rows = list(csv.DictReader((tmp_path / "tolerance.csv").open()))
+    assert [r["factor"] for r in rows] == ["offset", "all"]
+    checks = sum(c["n"] for c in doc["checks"])
+    assert doc["rollouts"] <= 2 * 5 * 2 + checks  # s = 0 of both groups may be run once

@@ -5,6 +5,7 @@ design, and how far each must be trimmed (docs/real-robot.md).
                                    [--out runs/sensitivity] [--engine c|jax]
                                    [--sobol-samples 128] [--morris-trajectories 16]
                                    [--tolerance-samples 256] [--target 0.95]
+                                   [--tolerance-groups offset,all]
                                    [--others zero|nominal] [--check-samples 256]
                                    [--collapse-samples 256] [--parts collapse,sobol,...]
                                    [--seed 0] [--no-figures] [--no-progress]
@@ -17,7 +18,8 @@ servo), and the tolerance per factor: the largest σ (as a scale of the model's 
 the design stays feasible on ≥ --target of --tolerance-samples common samples, the other
 factors at zero (``--others zero``, the default: each factor alone, which a robot with several
 untrimmed errors must meet for each) or at their own spread (``nominal``), and the same for
-every error at once (the row ``all``: the whole model × s); each tolerance found is checked
+every error at once (the row ``all``: the whole model × s), or only the groups of
+--tolerance-groups (e.g. ``offset,all``: a fraction of the cost); each tolerance found is checked
 by a direct Monte Carlo on --check-samples fresh samples at that σ.  Writes
 ``DIR/sensitivity.json``, ``DIR/tolerance.csv`` and ``DIR/sensitivity.png`` (the indices as
 bars), each atomically.  ``--engine c`` (the default: values only, 2-3x faster than MJX on a
@@ -95,6 +97,14 @@ def parse_args(argv):
         "later one five even steps inside the bracket (default 2; each round narrows it 6x)",
     )
     p.add_argument(
+        "--tolerance-groups",
+        default=None,
+        metavar="G,G,...",
+        help="only these groups in the tolerance search, comma-separated: factors (offset), "
+        "columns (offset[r_hip_roll]) or all (every error at once); default: every factor "
+        "that varies, then all",
+    )
+    p.add_argument(
         "--target",
         type=probability,
         default=0.95,
@@ -130,6 +140,10 @@ def parse_args(argv):
     p.add_argument("--no-figures", action="store_true", help="skip sensitivity.png")
     p.add_argument("--no-progress", action="store_true", help="no line as each part starts")
     args = p.parse_args(argv)
+    if args.tolerance_groups is not None:
+        args.tolerance_groups = [g.strip() for g in args.tolerance_groups.split(",") if g.strip()]
+        if not args.tolerance_groups:
+            p.error("--tolerance-groups: give at least one factor, column or 'all'")
     if args.sobol_samples < 2 or args.sobol_samples & (args.sobol_samples - 1):
         p.error(f"--sobol-samples must be a power of two >= 2, got {args.sobol_samples}")
     if args.morris_trajectories < 2:
@@ -147,6 +161,10 @@ def main(argv=None) -> int:
     try:
         model = em.load(args.uncertainty)
         design, source = load_design(args.design)
+        if args.tolerance_groups is not None:  # a name the model lacks: one line, no rollout
+            from mjx_gait.gsa import group_columns
+
+            group_columns(model, args.tolerance_groups)
         os.makedirs(args.out, exist_ok=True)
     except (ValueError, OSError) as exc:
         return fail(PROG, exc)
@@ -165,6 +183,7 @@ def main(argv=None) -> int:
             target=args.target, others=args.others, rounds=args.tolerance_rounds,
             check_n=args.check_samples, seed=args.seed,
             collapse_n=args.collapse_samples, parts=args.parts,
+            tolerance_groups=args.tolerance_groups,
             echo=None if args.no_progress else print,
         )  # fmt: skip
     except KeyboardInterrupt:
