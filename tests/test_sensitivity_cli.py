@@ -17,6 +17,8 @@ from conftest import run_module
     (["--design", "mjx-ro0", "--tolerance-groups", "offset,nosuch"],
      "no factor or column 'nosuch' in error model 'hobby'"),
     (["--design", "mjx-ro0", "--tolerance-groups", " , "], "give at least one factor"),
+    (["--design", "mjx-ro0", "--tolerance-groups", "all", "--parts", "sobol"],
+     "--tolerance-groups applies to the tolerance part"),
 ])  # fmt: skip
 def test_bad_input_gets_one_line(tmp_path, args, message):
     proc = run_module("mjx_gait.sensitivity", *args, "--out", str(tmp_path / "out"))

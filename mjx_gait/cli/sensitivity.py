@@ -144,6 +144,8 @@ def parse_args(argv):
         args.tolerance_groups = [g.strip() for g in args.tolerance_groups.split(",") if g.strip()]
         if not args.tolerance_groups:
             p.error("--tolerance-groups: give at least one factor, column or 'all'")
+        if "tolerance" not in args.parts:
+            p.error("--tolerance-groups applies to the tolerance part: add tolerance to --parts")
     if args.sobol_samples < 2 or args.sobol_samples & (args.sobol_samples - 1):
         p.error(f"--sobol-samples must be a power of two >= 2, got {args.sobol_samples}")
     if args.morris_trajectories < 2:
