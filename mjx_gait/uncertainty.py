@@ -535,7 +535,7 @@ def central_from(out, points, n_steps: int, *, method: str = "sigma-cd") -> Esti
     if p != 2 * n + 1 or n < 1:
         raise ValueError(f"central_from needs 2n + 1 points with n >= 1, got {p}")
     n_s = np.asarray(out.n_s)
-    standing = (n_s == n_steps).astype(float)
+    standing = (n_s == n_steps).mean(axis=1)  # (B,): the share of the points that stand
 
     def moments(v):
         f0, fp, fm = v[:, :1], v[:, 1 : n + 1], v[:, n + 1 :]
@@ -549,11 +549,11 @@ def central_from(out, points, n_steps: int, *, method: str = "sigma-cd") -> Esti
         chance = (_two_sided(mean.x_d, std.x_d, obj.X_LIMIT_MM)
                   * _two_sided(mean.r_d, std.r_d, obj.R_LIMIT_DEG)
                   * ndtr((mean.z_h - obj.Z_MIN_MM) / np.maximum(std.z_h, 1e-12))
-                  * standing.mean(axis=1))  # fmt: skip
+                  * standing)  # fmt: skip
     chance = np.where(np.isfinite(chance), chance, 0.0)
     w = np.full(p, 1.0 / p)
     return Estimate(
-        mean=mean, std=std, standing_fraction=standing @ w, feasible_fraction=chance,
+        mean=mean, std=std, standing_fraction=standing, feasible_fraction=chance,
         feasible_lower=chance, n=p, points=pts, weights=w, values=vals, n_s=n_s, method=method,
     )  # fmt: skip
 
