@@ -585,7 +585,8 @@ def _parse(path: Path) -> dict:
 
 
 def load(spec, *, strict: bool = True) -> ErrorModel:
-    """An error model from a preset name (``PRESETS``), a ``.toml``/``.json`` path, a parsed
+    """An error model from a preset name (``PRESETS``), a ``.toml``/``.json`` path, a
+    ``results.json`` of ``python -m mjx_gait.robust`` (the model its run recorded), a parsed
     dict or an ``ErrorModel``; bad input raises a one-line ``ValueError``."""
     if isinstance(spec, ErrorModel):
         return spec
@@ -601,7 +602,19 @@ def load(spec, *, strict: bool = True) -> ErrorModel:
                          f"({', '.join(PRESETS)}) nor a .toml/.json file")  # fmt: skip
     if not path.is_file():
         raise ValueError(f"error model file {str(path)!r} not found")
-    model = ErrorModel.from_dict(_parse(path), strict=strict, where=str(path))
+    doc = _parse(path)
+    if path.suffix == ".json" and isinstance(doc.get("config"), dict):
+        # a results.json of ``python -m mjx_gait.robust``: the error model its run recorded
+        # (its floor included, as --friction/--restitution/--sigma set it); one written
+        # before models were recorded ran the paper's floor N(mean, σ²) of its config
+        cfg = doc["config"]
+        if isinstance(cfg.get("error_model"), dict):
+            doc = cfg["error_model"]
+        elif "mean" in cfg and "sigma" in cfg:
+            return load("paper").with_floor(cfg["mean"], cfg["sigma"])
+        else:
+            raise ValueError(f"{path}: a results file whose config records no error model")
+    model = ErrorModel.from_dict(doc, strict=strict, where=str(path))
     if not model.name:
         model = ErrorModel(model.factors, path.stem, model.description)
     return model

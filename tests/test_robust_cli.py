@@ -435,6 +435,38 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     assert robust.trim_hint({**doc, "config": {**doc["config"], "estimator": "fosm"}}, "x") is None
 
 
+def test_the_trim_line_names_the_runs_own_error_model_when_its_floor_was_changed(tmp_path):
+    """A run whose floor --friction/--restitution/--sigma changed samples a model that is
+    not the preset: the trim line then passes the results file as --uncertainty, and the
+    sensitivity command's loader reads the recorded model back from it (an older results
+    file without one: the paper's floor of its config)."""
+    from mjx_gait import errormodel as em
+    from mjx_gait import robust
+
+    hobby = em.load("hobby")
+    moved = hobby.with_floor([0.2, 0.1], [0.03, 0.01])
+    base = {"robust": {"best": {"feasible": False}},
+            "config": {"target": 0.9, "estimator": "sample", "uncertainty": "hobby",
+                       "mean": [0.1, 0.1], "sigma": [0.01, 0.01]}}  # fmt: skip
+    as_run = {**base, "config": {**base["config"], "error_model": hobby.to_dict()}}
+    assert "--uncertainty hobby --parts" in robust.trim_hint(as_run, "r.json")
+    path = tmp_path / "results.json"
+    changed = {**base, "config": {**base["config"], "error_model": moved.to_dict()}}
+    path.write_text(json.dumps(changed))
+    assert f"--uncertainty {path} --parts" in robust.trim_hint(changed, str(path))
+    back = em.load(str(path))
+    assert back.to_dict() == moved.to_dict() and back.columns == hobby.columns
+    np.testing.assert_allclose(back.floor()[0], [0.2, 0.1])
+    np.testing.assert_allclose(back.floor()[1], [0.03, 0.01])
+    old = tmp_path / "old.json"  # written before error models were recorded
+    old.write_text(json.dumps({"config": {"mean": [0.12, 0.1], "sigma": [0.02, 0.01]}}))
+    np.testing.assert_allclose(em.load(str(old)).floor()[1], [0.02, 0.01])
+    bare = tmp_path / "bare.json"
+    bare.write_text(json.dumps({"config": {"target": 0.9}}))
+    with pytest.raises(ValueError, match="records no error model"):
+        em.load(str(bare))
+
+
 @pytest.mark.parametrize(("args", "message"), [
     (["--uncertainty", "nosuch"], "unknown error model 'nosuch': not a preset"),
     (["--uncertainty", "missing.toml"], "error model file 'missing.toml' not found"),

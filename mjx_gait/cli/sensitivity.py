@@ -62,7 +62,8 @@ def parse_args(argv):
         "--uncertainty",
         default="hobby",
         metavar="paper|hobby|FILE",
-        help="the error model (default hobby; docs/real-robot.md)",
+        help="the error model (default hobby; docs/real-robot.md): a preset, a .toml/.json "
+        "model file, or a robust run's results.json (the model that run recorded)",
     )
     p.add_argument("--out", default="runs/sensitivity", help="output folder")
     p.add_argument(

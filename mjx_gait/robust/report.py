@@ -175,7 +175,23 @@ def trim_hint(doc: dict, results_path: str) -> str | None:
         return None
     return (f"the target {cfg['target']:g} was not met; which error must be trimmed to what "
             f"for it: python -m mjx_gait.sensitivity --design {results_path} --uncertainty "
-            f"{cfg.get('uncertainty') or 'paper'} --parts tolerance --target {cfg['target']:g}")
+            f"{_model_arg(cfg, results_path)} --parts tolerance --target {cfg['target']:g}")
+
+
+def _model_arg(cfg: dict, results_path: str) -> str:
+    """The ``--uncertainty`` that gives the sensitivity command the run's own error model:
+    its preset or file name where the recorded model is that one as it stands, else the
+    results file (the model it records: a floor the command's --friction/--restitution/
+    --sigma changed, or a model file changed or gone since)."""
+    from mjx_gait import errormodel as em
+
+    name = cfg.get("uncertainty") or "paper"
+    try:
+        run = em.load(cfg["error_model"]) if cfg.get("error_model") else None
+        same = run is not None and em.load(name).to_dict() == run.to_dict()
+    except ValueError:  # the model file is gone or broken now
+        same = False
+    return name if same else results_path
 
 
 def stage_engines(doc: dict) -> dict:
