@@ -122,6 +122,8 @@ def main(argv=None) -> int:
                 floors=n_floors, screen=min(8, n_floors), robust_iterations=iterations,
                 target=args.target, confidence=args.confidence, bands=args.bands,
                 chance_weight=args.chance_weight, engine="c",
+                # the study's baseline, not ROBOT_DEFAULTS': no speed floor, the count
+                min_y_d=0.0, chance_softness=0.0,
             )  # fmt: skip
             cfg = robust.config(**{**settings, **extra})  # a config's entries win
             t0 = time.perf_counter()

@@ -206,6 +206,48 @@ def test_the_speed_floor_and_the_screen_reach_the_config():
     assert (rc["step_start"], rc["t_start"]) == robust.ROBUST_STEPS["sample"][:1] + (10.0,)
 
 
+@pytest.mark.parametrize("seed", [0, 1])
+def test_robot_errors_get_the_studys_settings_which_reproduce_its_runs(seed, tmp_path):
+    """``--uncertainty hobby`` alone: ``robust.ROBOT_DEFAULTS``, the settings the study of
+    docs/real-robot.md chose; the config, from the command line and from ``robust.config``
+    alike, is the one its 440-iteration runs recorded (docs/front-hobby/main-s*-440), so the
+    command repeats them.  An option given wins, ``--quick``'s budget wins; ``paper``, a
+    floor-only model file and the sigma estimator keep the paper's settings."""
+    from pathlib import Path
+
+    from mjx_gait import errormodel as em
+    from mjx_gait import robust
+    from mjx_gait.cli import robust as cli
+
+    def cfg_of(*argv):
+        return cli.run_config(cli.parse_args([*argv, "--out", str(tmp_path / "x")]))[0]
+
+    docs = Path(__file__).parent.parent / "docs" / "front-hobby" / f"main-s{seed}-440"
+    recorded = json.loads((docs / "results.json").read_text())["config"]
+    argv = ("--uncertainty", "hobby", "--seed", str(seed))
+    assert cfg_of(*argv) == recorded
+    assert robust.config(uncertainty="hobby", seed=seed) == recorded
+    assert all(recorded[k] == v for k, v in robust.ROBOT_DEFAULTS.items())
+    paper = cfg_of("--seed", str(seed))
+    assert paper == robust.config(seed=seed) and paper["target"] == 0.95
+    assert (paper["bands"], paper["chance_weight"], paper["screen"]) == ("3sigma", 100.0, 8)
+    assert paper["engine"] == "jax" and paper["portfolio"] and paper["min_y_d"] == 0.0
+    assert (paper["robust_iterations"], paper["reselect"]) == (200, 0)
+    given = cfg_of(*argv, "--target", "0.8", "--portfolio", "--engine", "jax")
+    assert (given["target"], given["portfolio"], given["engine"]) == (0.8, True, "jax")
+    assert given["min_y_d"] == 100.0 and given["bands"] == "none"  # the rest as the study's
+    quick = cfg_of(*argv, "--quick")
+    assert quick == robust.config(quick=True, uncertainty="hobby", seed=seed)
+    assert (quick["target"], quick["screen"], quick["robust_iterations"]) == (0.8, 4, 10)
+    assert quick["chance_weight"] == 1000.0 and quick["reselect"] == 8
+    floor_file = tmp_path / "floor.json"
+    floor_file.write_text(json.dumps(em.load("hobby").floor_alone().to_dict()))
+    assert em.load(str(floor_file)).floor_only
+    assert cfg_of("--uncertainty", str(floor_file))["target"] == 0.95
+    sigma = cfg_of(*argv, "--estimator", "sigma")
+    assert sigma["target"] == 0.95 and sigma["engine"] == "jax" and sigma["portfolio"]
+
+
 def test_the_sigma_rule_reaches_the_config():
     """``--sigma-rule cd`` (central differences) is a config entry: given, it reaches the
     config and the robust record with its 2n + 1 points; not given, the unscented
@@ -412,9 +454,11 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     check = rob["delivery"]
     assert not rob["best"]["feasible"] and check["samples"] == robust.QUICK["delivery_samples"]
     assert check["seed"] == robust.floor_seed(robust.DELIVERY_STREAM, 0)
-    i = next(j for j, e in enumerate(spy.envs) if e.ndim == 3 and e.shape[1] == 16)
+    # the last call on 16 samples before the validation's three (ROBOT_DEFAULTS' final
+    # selection, on --quick's 16 samples, runs before it)
+    i = max(j for j, e in enumerate(spy.envs[:-3]) if e.ndim == 3 and e.shape[1] == 16)
     np.testing.assert_array_equal(spy.envs[i][0], hobby.random(16, check["seed"]))
-    assert i < len(spy.envs) - 3  # before the validation
+    assert doc["robust"]["reselection"]["samples"] == 16
     name = check["delivered"]
     assert (res.final_best(doc) is rob["best"]) == (name == "robust_best")
     assert list(v["designs"]) == ["deterministic", "robust_best"]
@@ -509,9 +553,10 @@ sys.exit(robust.main(sys.argv[1:]))
 
 def test_a_resumed_run_with_an_error_model_is_byte_identical(tmp_path):
     """``--uncertainty hobby --engine c`` (C MuJoCo, full 4.8 s; FOSM on an analytic
-    stand-in): stopped after the second checkpoint of the portfolio's first robust stage,
-    and of its third, and resumed, the run writes the results and tables of the
-    uninterrupted run, byte for byte."""
+    stand-in) with the three-stage portfolio (``--portfolio --bands 3sigma --chance-weight
+    100``, not ROBOT_DEFAULTS'): stopped after the second checkpoint of the portfolio's first
+    robust stage, and of its third, and resumed, the run writes the results and tables of
+    the uninterrupted run, byte for byte."""
     import os
     import subprocess
     import sys
@@ -522,6 +567,7 @@ def test_a_resumed_run_with_an_error_model_is_byte_identical(tmp_path):
             [sys.executable, "-c", _CLI_HOBBY, "--uncertainty", "hobby", "--engine", "c",
              "--quick", "--method", "sa", "--iterations", "2", "--robust-iterations", "4",
              "--mc-samples", "4", "--checkpoint-every", "1", "--no-progress", "--no-figures",
+             "--portfolio", "--bands", "3sigma", "--chance-weight", "100", "--reselect", "0",
              "--out", str(out), *extra],
             capture_output=True, text=True, timeout=900, cwd=Path(__file__).parent,
             env={**os.environ, "STOP_AT_ROBUST_SAVE": str(stop), "STOP_IN_MEMBER": str(member)},

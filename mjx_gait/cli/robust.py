@@ -22,7 +22,11 @@ bound of P(feasible) ≥ 0.95, i.e. all 32 floors feasible); then both final des
 fresh floors.  ``--robust-iterations`` defaults by estimator: 200 (sample), 400 (sigma),
 1200 (fosm).  ``--engine c`` runs the deterministic stage, a sample or sigma robust stage
 and the Monte Carlo in C MuJoCo (float64); FOSM (``--estimator fosm``, the validation's
-FOSM column) always runs in MJX; ``results.json`` records each stage's engine.
+FOSM column) always runs in MJX; ``results.json`` records each stage's engine.  Under an
+error model with the robot's own errors (``--uncertainty hobby``) the sample estimator's run
+takes ``robust.ROBOT_DEFAULTS`` instead, the settings of the study under ``hobby`` (440
+robust iterations, target 0.9, no bands, C MuJoCo, ...; docs/cli.md "Robot errors"); an
+option given wins.
 
 Writes ``DIR/results.json`` (sections ``deterministic``, ``robust``,
 ``validation``), ``DIR/run.json`` (wall times, evaluator layout) and the tables
@@ -262,21 +266,34 @@ def given_config(args) -> dict:
     return given
 
 
+def run_config(args):
+    """The run's complete config and the checkpoint it continues (None for a fresh run).
+
+    A fresh run: ``robust.config``'s defaults, then ``robust.ROBOT_DEFAULTS`` where the error
+    model has the robot's own errors (``--uncertainty hobby``: the study's settings), each
+    option given on the command line winning over both; a resumed run: the config stored in
+    its checkpoint, which already holds them.  The error model is attached (a resumed run
+    has it already).  Bad input raises a one-line ``ValueError``."""
+    from mjx_gait import floor as floor_lib
+
+    given = given_config(args)
+    cfg, stored = resolve(robust.config(complete=False), given, args, KIND, PROG)
+    if not stored:
+        robust.apply_robot_defaults(cfg, given)
+    cfg["mean"] = [cfg["friction"], cfg["restitution"]]  # U's mean is the nominal floor
+    floor_lib.check_floor(cfg["friction"], cfg["restitution"])  # its own message first
+    robust.attach_error_model(cfg, floor_given=robust.floor_given(cfg, given))
+    return robust.complete_config(cfg), stored
+
+
 def main(argv=None) -> int:
     from mjx_gait import checkpoint as ckpt
-    from mjx_gait import floor as floor_lib
     from mjx_gait import results as res
 
     args = parse_args(argv)
     out_dir = args.out or args.resume or "runs/robust"
     try:
-        cfg, stored = resolve(robust.config(complete=False), given_config(args), args, KIND,
-                              PROG)  # fmt: skip
-        cfg["mean"] = [cfg["friction"], cfg["restitution"]]  # U's mean is the nominal floor
-        floor_lib.check_floor(cfg["friction"], cfg["restitution"])  # its own message first
-        # the error model, recorded in the config (a resumed run has it already)
-        robust.attach_error_model(cfg, floor_given=robust.floor_given(cfg, given_config(args)))
-        cfg = robust.complete_config(cfg)
+        cfg, stored = run_config(args)
         start, source, model = prepare(cfg, out_dir)
         params = robust.error_model(cfg).parameters(model)
     except ValueError as exc:

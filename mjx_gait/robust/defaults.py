@@ -116,7 +116,55 @@ QUICK = {
     "confidence": 0.8,
     "selection_samples": 16,
     "delivery_samples": 16,
+    "reselect_samples": 16,  # where a final selection runs (--reselect, ROBOT_DEFAULTS)
 }
+#: the robust stage's settings where the error model has the robot's own errors (any factor
+#: beyond the floor's friction and restitution) and the estimator is "sample": those of the
+#: study under ``hobby`` (docs/real-robot.md "The robust stage under hobby"), the most
+#: reliable gaits at >= 100 mm it found in the 30-minute budget; they reproduce its
+#: ``main-s0-440`` and ``main-s1-440`` runs.  An option given on the command line (or a
+#: ``config`` override) wins; ``--quick``'s budget wins; a floor-only model ("paper") and the
+#: sigma and fosm estimators keep DEFAULTS, the paper's settings.
+ROBOT_DEFAULTS = {
+    "bands": "none",  # the chance constraint alone: the 3σ bands cost speed for no reliability
+    "target": 0.9,
+    "chance_weight": 1000.0,  # [mm per unit of probability]
+    "portfolio": False,  # one robust stage with the whole budget
+    "min_y_d": 100.0,  # [mm] the speed floor: the search buys reliability at walking speed
+    "screen": 32,  # every proposal on all P samples (the soft chance needs them all)
+    "chance_softness": 0.1,
+    "reselect": 8,  # the final selection among the last 8 floor sets' bests
+    "robust_iterations": 440,  # [iterations] 31-32 min in C MuJoCo on the 2-core CPU
+    # values only (the sample estimator needs no derivatives): C MuJoCo is 2-3x faster than
+    # MJX on a CPU for these 32-rollout calls; on a GPU, --engine jax
+    "engine": "c",
+}
+
+
+def robot_defaults(cfg: dict) -> dict:
+    """``ROBOT_DEFAULTS`` where ``cfg``'s error model (its recorded ``error_model``, else
+    ``uncertainty``) has the robot's own errors and its estimator is "sample"; else {}.
+    A model that cannot be loaded gives {} (``attach_error_model`` then says why)."""
+    from mjx_gait import errormodel as em
+
+    if cfg.get("estimator", DEFAULTS["estimator"]) != "sample":
+        return {}
+    try:
+        model = em.load(cfg.get("error_model") or cfg.get("uncertainty") or "paper")
+    except ValueError:
+        return {}
+    return {} if model.floor_only else dict(ROBOT_DEFAULTS)
+
+
+def apply_robot_defaults(cfg: dict, given) -> dict:
+    """``cfg`` (changed in place) with ``robot_defaults(cfg)`` for every entry not in
+    ``given`` (the options set explicitly, ``--quick``'s budget among them)."""
+    for k, v in robot_defaults(cfg).items():
+        if k not in given:
+            cfg[k] = v
+    return cfg
+
+
 #: the speed floor's penalty [objective units per mm of μ_Yd below ``min_y_d``]: one mm short
 #: costs as much as 0.1 of probability at the chance weight 1000, so the search stays above it
 MIN_Y_D_WEIGHT = 100.0
@@ -162,6 +210,7 @@ def config(quick: bool = False, *, complete: bool = True, **overrides) -> dict:
     if unknown:
         raise ValueError(f"unknown robust config entries: {', '.join(sorted(unknown))}")
     cfg.update(overrides, quick=bool(quick))
+    apply_robot_defaults(cfg, {*overrides, *(QUICK if quick else ())})
     if "mean" in overrides:
         cfg["friction"], cfg["restitution"] = (float(v) for v in cfg["mean"])
     else:
