@@ -228,6 +228,9 @@ def test_robot_errors_get_the_studys_settings_which_reproduce_its_runs(seed, tmp
     assert cfg_of(*argv) == recorded
     assert robust.config(uncertainty="hobby", seed=seed) == recorded
     assert all(recorded[k] == v for k, v in robust.ROBOT_DEFAULTS.items())
+    assert cfg_of(*argv, *cli.robot_options().split()) == recorded  # --help's list, given
+    cli_md = " ".join((Path(__file__).parent.parent / "docs" / "cli.md").read_text().split())
+    assert f"`{cli.robot_options()}`" in cli_md  # and cli.md's
     paper = cfg_of("--seed", str(seed))
     assert paper == robust.config(seed=seed) and paper["target"] == 0.95
     assert (paper["bands"], paper["chance_weight"], paper["screen"]) == ("3sigma", 100.0, 8)

@@ -93,6 +93,18 @@ def probability(text: str) -> float:
     return v
 
 
+def robot_options() -> str:
+    """``robust.ROBOT_DEFAULTS`` as command-line options (``--bands none --target 0.9 ...``)."""
+    out = []
+    for k, v in robust.ROBOT_DEFAULTS.items():
+        name = k.replace("_", "-")
+        if isinstance(v, bool):
+            out.append(f"--{name}" if v else f"--no-{name}")
+        else:
+            out.append(f"--{name} {v:g}" if isinstance(v, float) else f"--{name} {v}")
+    return " ".join(out)
+
+
 def parse_args(argv):
     import argparse
 
@@ -170,7 +182,9 @@ def parse_args(argv):
         help="the error model the robust stage and the validation sample: paper (the floor "
         "only; default), hobby (the floor plus per-servo centring offset, stiffness and torque, "
         "torso mass and latency) or a .toml/.json file (docs/real-robot.md); its floor is "
-        "--friction/--restitution/--sigma when given, else the model's own",
+        "--friction/--restitution/--sigma when given, else the model's own. With the robot's "
+        "errors (hobby) and --estimator sample the defaults are the study's "
+        f"(robust.ROBOT_DEFAULTS; docs/cli.md): {robot_options()}; an option given wins",
     )  # fmt: skip
     p.add_argument(
         "--robust-method", choices=search.METHODS, default=None,
