@@ -222,13 +222,17 @@ def test_robot_errors_get_the_studys_settings_which_reproduce_its_runs(seed, tmp
     def cfg_of(*argv):
         return cli.run_config(cli.parse_args([*argv, "--out", str(tmp_path / "x")]))[0]
 
+    def as_recorded(cfg):  # a config entry added since has a default that keeps the run
+        return {k: cfg[k] for k in recorded}
+
     docs = Path(__file__).parent.parent / "docs" / "front-hobby" / f"main-s{seed}-440"
     recorded = json.loads((docs / "results.json").read_text())["config"]
     argv = ("--uncertainty", "hobby", "--seed", str(seed))
-    assert cfg_of(*argv) == recorded
-    assert robust.config(uncertainty="hobby", seed=seed) == recorded
+    assert as_recorded(cfg_of(*argv)) == recorded
+    assert as_recorded(robust.config(uncertainty="hobby", seed=seed)) == recorded
     assert all(recorded[k] == v for k, v in robust.ROBOT_DEFAULTS.items())
-    assert cfg_of(*argv, *cli.robot_options().split()) == recorded  # --help's list, given
+    given_all = cfg_of(*argv, *cli.robot_options().split())  # --help's list, given
+    assert as_recorded(given_all) == recorded
     cli_md = " ".join((Path(__file__).parent.parent / "docs" / "cli.md").read_text().split())
     assert f"`{cli.robot_options()}`" in cli_md  # and cli.md's
     paper = cfg_of("--seed", str(seed))
