@@ -201,7 +201,10 @@ def config(quick: bool = False, *, complete: bool = True, **overrides) -> dict:
     """A full robust-run config: the CLI defaults (``--quick``'s budget if ``quick``)
     with ``overrides`` (iterations=, robust_iterations=, mc_samples=, start=, seed=,
     mean=, sigma=, weights=, method=, estimator=, floors=, target=, ...);
-    ``complete=False`` leaves iteration counts that are None to ``complete_config``."""
+    ``complete=False`` leaves iteration counts that are None to ``complete_config``.  Under an
+    error model with the robot's own errors and the sample estimator, ``ROBOT_DEFAULTS``
+    replace every default that ``overrides`` and ``quick``'s budget leave unset (docs/cli.md
+    "Robot errors")."""
     # the search algorithm's settings, the command settings, then the robust run's own
     cfg = {**search.ALGORITHM_DEFAULTS, **RUN_DEFAULTS, **DEFAULTS}
     if quick:
