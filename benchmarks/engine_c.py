@@ -140,10 +140,12 @@ def main(argv=None) -> None:
     nstep = n_phys + 1  # the evaluator steps once past the end (engine_c docstring)
     per = min(ev.rollouts_per_call, n)
     rows = np.repeat(np.arange(b), p)  # the evaluator's rows: design-major
+    envs = np.tile(floors, (b, 1))  # each row's env (friction, restitution)
     ctrl_buf = np.empty((per, nstep, m.nu))
     t = time.perf_counter()
     for lo in range(0, n, per):
-        ev._controls(designs, rows[lo : lo + per], ctrl_buf[: len(rows[lo : lo + per])])
+        hi = min(lo + per, n)
+        ev._controls(designs, rows[lo:hi], envs[lo:hi], ctrl_buf[: hi - lo])
     t_ctrl = time.perf_counter() - t
     t = time.perf_counter()
     for f in floors:

@@ -107,6 +107,26 @@ def main(argv=None) -> int:
     from mjx_gait.robust.objectives import stage_objective
     from mjx_gait.robust.stages import robust_start
 
+    def study_config(seed, method, k, n_floors, extra):
+        """The robust config of one study run: ``robust.config`` of the study's settings,
+        ``extra`` (a --config's KEY=VALUE entries) winning."""
+        settings = dict(
+            seed=seed, uncertainty=args.uncertainty, robust_method=method, replicas=k,
+            floors=n_floors, screen=min(8, n_floors),
+            robust_iterations=max(1, round(args.proposals * 32 / (k * n_floors))),
+            target=args.target, confidence=args.confidence, bands=args.bands,
+            chance_weight=args.chance_weight, engine="c",
+            # the study's baseline, not ROBOT_DEFAULTS': no speed floor, the count
+            min_y_d=0.0, chance_softness=0.0,
+        )  # fmt: skip
+        return robust.config(**{**settings, **extra})
+
+    for name, method, k, n_floors, extra in configs:  # every config checked before any run
+        try:
+            study_config(0, method, k, n_floors, extra)
+        except (ValueError, TypeError) as exc:
+            raise SystemExit(f"robust_study: --config {name}: {exc}") from None
+
     model = em.load(args.uncertainty)
     ev = make_evaluator(engine="c", params=model.parameters())
     samples = model.random(args.samples, robust.floor_seed(robust.TUNING_STREAM, MC_SEED))
@@ -116,16 +136,8 @@ def main(argv=None) -> int:
         for seed, (name, method, k, n_floors, extra) in (
             (sd, c) for sd in (seeds or [int(doc["config"]["seed"])]) for c in configs
         ):
-            iterations = max(1, round(args.proposals * 32 / (k * n_floors)))
-            settings = dict(
-                seed=seed, uncertainty=args.uncertainty, robust_method=method, replicas=k,
-                floors=n_floors, screen=min(8, n_floors), robust_iterations=iterations,
-                target=args.target, confidence=args.confidence, bands=args.bands,
-                chance_weight=args.chance_weight, engine="c",
-                # the study's baseline, not ROBOT_DEFAULTS': no speed floor, the count
-                min_y_d=0.0, chance_softness=0.0,
-            )  # fmt: skip
-            cfg = robust.config(**{**settings, **extra})  # a config's entries win
+            cfg = study_config(seed, method, k, n_floors, extra)
+            iterations = cfg["robust_iterations"]
             t0 = time.perf_counter()
             objective = stage_objective(ev, cfg)
             first, picked = robust_start(objective, doc["deterministic"], args.start_pick)

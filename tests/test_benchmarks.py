@@ -1,0 +1,78 @@
+"""The benchmark scripts still run against the package as it is now (tiny budgets, C MuJoCo).
+
+Nothing is timed here (timing belongs in a benchmark's own run): these tests catch a script
+that a change of the package has broken, as fc9ddd2 broke ``benchmarks/engine_c.py``'s
+host-side breakdown (``CEvaluator._controls`` gained the env rows) without any test noticing.
+Each runs in seconds: 2 to 70 rollouts of the full 4.8 s."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+from conftest import ROOT
+
+RUN = os.path.join(ROOT, "docs", "front-hobby", "main-s0-440")  # a committed hobby run
+
+
+def _bench(name, *args, timeout=600):
+    return subprocess.run(
+        [sys.executable, os.path.join(ROOT, "benchmarks", f"{name}.py"), *args],
+        capture_output=True, text=True, timeout=timeout, cwd=ROOT,
+    )  # fmt: skip
+
+
+def _last_json(stdout):
+    return json.loads(stdout.strip().splitlines()[-1])
+
+
+def test_engine_c_benchmark_runs_and_breaks_down_the_host_side():
+    r = _bench("engine_c", "--designs", "2", "--floors", "1", "--repeats", "1", "--json")
+    assert r.returncode == 0, r.stderr[-2000:]
+    fig = _last_json(r.stdout)
+    assert fig["batch"] == 2 and fig["raw_rollouts_per_s"] > 0 and fig["ratio"] > 0
+    assert set(fig["host"]) == {"controls_s", "models_s", "outputs_s"}
+
+
+def test_front_benchmark_validates_a_committed_run(tmp_path):
+    r = _bench("front", RUN, "--samples", "4", "--out", str(tmp_path), "--json")
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = _last_json(r.stdout)
+    (name,) = doc["designs"]
+    assert doc["samples"] == 4 and doc["designs"][name]["iteration"] == 350
+    for part in ("hobby", "floor_only"):
+        v = doc["validation"][name][part]
+        assert 0.0 <= v["feasible_fraction"] <= v["standing_fraction"] <= 1.0
+        lo, hi = v["interval_95"]
+        assert lo <= v["feasible_fraction"] <= hi
+        assert 50.0 < v["mean_y_d"] < 200.0  # mm: the run's 108 mm gait walks
+
+
+def test_delivery_check_benchmark_names_what_it_delivers():
+    r = _bench("delivery_check", RUN, "--samples", "4")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.count("<- delivered") == 1
+
+
+def test_robust_study_benchmark_runs_a_config_and_refuses_a_bad_one_in_one_line(tmp_path):
+    common = ["--start", RUN, "--proposals", "2", "--samples", "4", "--seeds", "1"]
+    r = _bench("robust_study", *common, "--config", "sa=sa:1:32", "--out", str(tmp_path),
+               "--json")  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = _last_json(r.stdout)
+    rows = doc["rows"]
+    assert len(rows) == 1 and rows[0]["config"] == "sa" and rows[0]["iterations"] == 2
+    # 4 floors cannot show P(feasible) >= 0.9 at confidence 0.9: refused before any rollout
+    bad = _bench("robust_study", *common, "--config", "tiny=sa:1:4", "--out", str(tmp_path))
+    assert bad.returncode != 0
+    assert "Traceback" not in bad.stderr
+    (line,) = bad.stderr.strip().splitlines()
+    assert line.startswith("robust_study: --config tiny:") and "unreachable" in line
+
+
+def test_startup_benchmark_runs():
+    r = _bench("startup", "--repeats", "1")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert sum("median" in line for line in r.stdout.splitlines()) == 4
