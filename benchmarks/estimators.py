@@ -1,7 +1,7 @@
 """Which robust estimator gives a gait that fresh floors confirm: FOSM, sigma points and
 samples, from the same deterministic optimum, at the same MJX wall time.
 
-    python benchmarks/estimators.py [--start FILE] [--seed 0] [--budget-s 600]
+    python benchmarks/estimators.py [--start FILE|RUN_DIR] [--seed 0] [--budget-s 600]
         [--estimators fosm sigma sample] [--cost fosm=1.5,sigma=1.2,sample=6.9]
         [--engine c|jax] [--floors 1024] [--out runs/estimator-study] [--json]
 
@@ -66,13 +66,18 @@ def parse_args(argv=None):
 
 
 def deterministic_best(path: str):
-    """The deterministic best design [deg] of a results file of ``.robust`` or ``.sa``."""
+    """The deterministic best design [deg] of a results file of ``.robust`` or ``.sa``, or of
+    the ``results.json`` in a run folder."""
     import numpy as np
 
     from mjx_gait import results as res
 
-    with open(path) as f:
-        doc = json.load(f)
+    if os.path.isdir(path):
+        path = os.path.join(path, "results.json")
+    try:
+        doc = res.load_results(path)
+    except ValueError as exc:
+        raise SystemExit(f"estimators: --start {exc}") from None
     best = (doc.get("deterministic") or doc)["best"]
     if not best.get("feasible"):
         raise SystemExit(f"{path}: its deterministic best is not feasible: nothing to make robust")
