@@ -170,4 +170,6 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import _entry
+
+    sys.exit(_entry.run(main))

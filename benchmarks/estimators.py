@@ -74,10 +74,7 @@ def deterministic_best(path: str):
 
     if os.path.isdir(path):
         path = os.path.join(path, "results.json")
-    try:
-        doc = res.load_results(path)
-    except ValueError as exc:
-        raise SystemExit(f"estimators: --start {exc}") from None
+    doc = res.load_results(path)  # unreadable: a ValueError, one line (_entry.run)
     best = (doc.get("deterministic") or doc)["best"]
     if not best.get("feasible"):
         raise SystemExit(f"{path}: its deterministic best is not feasible: nothing to make robust")
@@ -192,4 +189,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import _entry
+
+    sys.exit(_entry.run(main))

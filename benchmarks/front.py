@@ -179,4 +179,6 @@ def _figure(out, designs, name, path):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import _entry
+
+    sys.exit(_entry.run(main))

@@ -124,8 +124,8 @@ def main(argv=None) -> int:
     for name, method, k, n_floors, extra in configs:  # every config checked before any run
         try:
             study_config(0, method, k, n_floors, extra)
-        except (ValueError, TypeError) as exc:
-            raise SystemExit(f"robust_study: --config {name}: {exc}") from None
+        except (ValueError, TypeError) as exc:  # one line, exit 2 (_entry.run)
+            raise ValueError(f"--config {name}: {exc}") from None
 
     model = em.load(args.uncertainty)
     ev = make_evaluator(engine="c", params=model.parameters())
@@ -184,4 +184,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import _entry
+
+    sys.exit(_entry.run(main))

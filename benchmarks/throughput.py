@@ -540,4 +540,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    import _entry
+
+    sys.exit(_entry.run(main))

@@ -66,10 +66,14 @@ def test_robust_study_benchmark_runs_a_config_and_refuses_a_bad_one_in_one_line(
     assert len(rows) == 1 and rows[0]["config"] == "sa" and rows[0]["iterations"] == 2
     # 4 floors cannot show P(feasible) >= 0.9 at confidence 0.9: refused before any rollout
     bad = _bench("robust_study", *common, "--config", "tiny=sa:1:4", "--out", str(tmp_path))
-    assert bad.returncode != 0
-    assert "Traceback" not in bad.stderr
+    assert bad.returncode == 2
     (line,) = bad.stderr.strip().splitlines()
-    assert line.startswith("robust_study: --config tiny:") and "unreachable" in line
+    assert line.startswith("robust_study.py: error: --config tiny:") and "unreachable" in line
+    # a run folder that is not there: one line too (benchmarks/_entry.py), as for every script
+    gone = _bench("front", str(tmp_path / "nothing-here"), "--samples", "4")
+    assert gone.returncode == 2
+    (line,) = gone.stderr.strip().splitlines()
+    assert line.startswith("front.py: error: ") and "nothing-here" in line
 
 
 def test_startup_benchmark_runs():
