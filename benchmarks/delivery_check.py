@@ -31,11 +31,7 @@ def main(argv=None) -> int:
     from mjx_gait.evaluator import make_evaluator
 
     for run in args.runs:
-        try:
-            doc = res.load_results(os.path.join(run, "results.json"))
-        except ValueError as exc:
-            print(f"delivery_check.py: {exc}", file=sys.stderr)
-            return 2
+        doc = res.load_results(os.path.join(run, "results.json"))  # unreadable: _entry.run
         if doc.get("robust") is None:
             print(f"{run}: nothing to check (no robust stage)")
             continue

@@ -47,12 +47,12 @@ MC_SEED = 2026  #: mc seed of the study's samples, in the tuning stream
 
 def _parse_config(spec: str):
     """NAME=METHOD:K:P[:KEY=VALUE,...]: the further entries override the robust config
-    (e.g. ``move_prob=0.25``, ``chance_weight=1000``, ``robust_step_end=0.01``)."""
+    (e.g. ``move_prob=0.25``, ``chance_weight=1000``, ``robust_step_end=0.01``).  A malformed
+    one is a ValueError: one line and exit 2 (``_entry.run``)."""
     name, _, rest = spec.partition("=")
     parts = rest.split(":")
     if not name or len(parts) not in (3, 4):
-        raise SystemExit(f"robust_study: --config must be NAME=METHOD:K:P[:KEY=VALUE,...], "
-                         f"got {spec!r}")  # fmt: skip
+        raise ValueError(f"--config must be NAME=METHOD:K:P[:KEY=VALUE,...], got {spec!r}")
     extra = {}
     for item in filter(None, (parts[3] if len(parts) == 4 else "").split(",")):
         key, _, value = item.partition("=")
@@ -62,9 +62,12 @@ def _parse_config(spec: str):
             try:
                 extra[key] = float(value)
             except ValueError:
-                raise SystemExit(f"robust_study: {key}={value!r} in --config is not a "
-                                 "number") from None
-    return name, parts[0], int(parts[1]), int(parts[2]), extra
+                raise ValueError(f"{key}={value!r} in --config is not a number") from None
+    try:
+        k, n_floors = int(parts[1]), int(parts[2])
+    except ValueError:
+        raise ValueError(f"--config {spec!r}: K and P must be whole numbers") from None
+    return name, parts[0], k, n_floors, extra
 
 
 def main(argv=None) -> int:
@@ -94,7 +97,7 @@ def main(argv=None) -> int:
     try:
         seeds = None if args.seeds is None else [int(v) for v in args.seeds.split(",")]
     except ValueError:
-        raise SystemExit(f"robust_study: --seeds must be integers separated by commas, got "
+        raise ValueError(f"--seeds must be integers separated by commas, got "
                          f"{args.seeds!r}") from None  # fmt: skip
 
     import numpy as np
