@@ -543,21 +543,31 @@ def analyse(
     return doc
 
 
+def check_index(model: ErrorModel, group: str) -> int:
+    """The place of ``group`` in the model's own list of tolerance groups (every varying
+    factor, then ``ALL``, then every column), which seeds its check's samples: a group's
+    check is then the same whichever groups were asked for, and in whatever order."""
+    canonical = list(model.varying()) + [ALL] + list(model.columns)
+    return canonical.index(group)
+
+
 def tolerance_checks(f, model, tol, others: str, n: int, seed: int = 0, echo=None) -> list:
     """A direct Monte Carlo on ``n`` fresh samples (``ErrorModel.random``) at each tolerance
     of ``tol`` found above s = 0, the other groups as in the search (``others``), with ``f``
     the outputs of ``design_outputs``: it "agrees" when its fraction lies in the tolerance's
-    exact 95 % interval."""
+    exact 95 % interval.  Each check's samples are seeded by ``seed`` and the group's place
+    in the model's own list (``check_index``), not by its place in ``tol``."""
     if not n:
         return []
     echo = echo or (lambda text: None)
     echo(f"checks: {n} fresh samples at each tolerance found")
     out = []
-    for j, t in enumerate(tol):
+    for t in tol:
         if t.status != "ok" or t.scale == 0:  # nothing to check where only s = 0 held
             continue
         scale = np.full(model.D, 1.0 if others == "nominal" else 0.0)
         scale[group_columns(model, [t.group])[t.group]] = t.scale
+        j = check_index(model, t.group)
         row = _fraction(f, model.random(n, seed=1_000_003 + 7919 * seed + j, scale=scale))
         out.append({"group": t.group, "scale": t.scale, **row,
                     "tolerance_interval_95": list(t.interval),

@@ -321,12 +321,15 @@ def test_analyse_finds_the_one_error_that_matters_and_its_tolerance():
         lo, hi = check["interval_95"]
         assert lo <= 2 * norm.cdf(2 / check["scale"]) - 1 <= hi  # the true P at that scale
     # a chosen subset of groups (benchmarks/tolerance_fine.py): the same rows on the same
-    # common samples; each check on fresh samples of its own (seeded by its place in the list)
+    # common samples; each check on fresh samples seeded by the group, not by its place in
+    # the list asked for, so the offset's check is the one of the whole table
     some = gsa.analyse(ev, mg.PRESETS["mjx-ro0"], hobby, parts=("tolerance",), tolerance_n=1024,
                        check_n=1024, s_max=2.0, tolerance_groups=["torque", "offset"])  # fmt: skip
     assert [t["group"] for t in some["tolerance"]["groups"]] == ["torque", "offset"]
     assert some["tolerance"]["groups"][1] == tol["offset"]
     assert [c["group"] for c in some["checks"]] == ["offset"] and some["checks"][0]["agrees"]
+    assert some["checks"][0] == doc["checks"][0]
+    assert gsa.check_index(hobby, "offset") != gsa.check_index(hobby, "all")
     rows = doc["collapse"]["rows"]  # 256 fresh samples each
     assert list(rows) == ["all", "floor only", "offset only", "stiffness only", "torque only",
                           "torso_mass only", "latency only"]  # fmt: skip
