@@ -165,6 +165,48 @@ def summarise(rows: list, cost: dict, budget: float) -> str:
     return "\n".join(lines)
 
 
+def parse_methods(entries) -> list[tuple[str, int]]:
+    """``METHOD[:K]`` entries → (method, K) pairs; an unknown method, a K that is not a
+    whole number ≥ 1, or ``sa`` with K ≠ 1 is a ValueError (one line, exit 2)."""
+    from mjx_gait import search
+
+    out = []
+    for m in entries:
+        name, _, k = m.partition(":")
+        if name not in search.METHODS:
+            raise ValueError(f"--methods: unknown method {name!r} in {m!r}; "
+                             f"methods: {', '.join(search.METHODS)}")  # fmt: skip
+        try:
+            k = int(k or 1)
+        except ValueError:
+            raise ValueError(f"--methods: K of {m!r} is not a whole number") from None
+        if k < 1 or (name == "sa" and k != 1):
+            raise ValueError(f"--methods: {m!r}: K must be >= 1 (1 for sa)")
+        out.append((name, k))
+    return out
+
+
+def parse_cost(text: str) -> dict[int, float]:
+    """``K=seconds,...`` → {K: seconds per MJX call}; malformed text is a ValueError."""
+    try:
+        cost = {int(a): float(b) for a, b in (kv.split("=") for kv in text.split(","))}
+    except ValueError:
+        raise ValueError(f"--mjx-cost: expected K=seconds,..., got {text!r}") from None
+    if any(v <= 0 for v in cost.values()):
+        raise ValueError(f"--mjx-cost: seconds must be > 0, got {text!r}")
+    return cost
+
+
+def _json_object(text: str) -> dict:
+    try:
+        out = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"--config is not JSON: {e}") from None
+    if not isinstance(out, dict):
+        raise ValueError(f"--config must be a JSON object, got {text!r}")
+    return out
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--methods", nargs="+",
@@ -185,13 +227,11 @@ def main(argv=None) -> int:
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
 
-    methods = []
-    for m in args.methods:
-        name, _, k = m.partition(":")
-        methods.append((name, int(k or 1)))
+    methods = parse_methods(args.methods)  # refused before the MJX cost is measured
+    extra = _json_object(args.config)
     ks = sorted({1} | {k for _, k in methods})
     if args.mjx_cost:
-        cost = {int(a): float(b) for a, b in (kv.split("=") for kv in args.mjx_cost.split(","))}
+        cost = parse_cost(args.mjx_cost)
         missing = [k for k in ks if k not in cost]
         if missing:
             p.error(f"--mjx-cost lacks K = {missing}")
@@ -202,7 +242,6 @@ def main(argv=None) -> int:
               + ", ".join(f"t({k}) = {cost[k]:.3f} s ({k / cost[k]:.2f} rollouts/s)" for k in ks),
               flush=True)  # fmt: skip
     budget = args.budget_s if args.budget_s is not None else 500 * cost[1]
-    extra = json.loads(args.config)
 
     os.makedirs(args.out, exist_ok=True)
     jobs, rows = [], []

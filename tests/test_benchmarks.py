@@ -80,3 +80,15 @@ def test_startup_benchmark_runs():
     r = _bench("startup", "--repeats", "1")
     assert r.returncode == 0, r.stderr[-2000:]
     assert sum("median" in line for line in r.stdout.splitlines()) == 4
+
+
+def test_search_benchmark_refuses_a_bad_method_before_measuring_anything(tmp_path):
+    # each is refused in one line before the MJX cost (a compile, about 40 s) is measured:
+    # "sa:4" would be labelled sa and budgeted at t(4)
+    for bad, words in (("foo:8", "unknown method 'foo'"), ("chains:x", "not a whole number"),
+                       ("sa:4", "1 for sa")):  # fmt: skip
+        r = _bench("search", "--methods", bad, "--seeds", "0", "--out", str(tmp_path), timeout=60)
+        assert r.returncode == 2, r.stderr[-2000:]
+        (line,) = r.stderr.strip().splitlines()
+        assert line.startswith("search.py: error: --methods") and words in line
+    assert not os.listdir(tmp_path)
