@@ -79,7 +79,10 @@ EXTRA_STARTS = ("start", "fresh")
 #: 2.538 s, measured by benchmarks/search.py; docs/annealing.md)
 BATCH_ITERATIONS = 103
 SA_ITERATIONS = 500  #: the paper's (section 4.1)
-#: numpy SeedSequence entropy of the extra rounds' seeds and fresh starts
+#: numpy SeedSequence entropy of the extra rounds' seeds and fresh starts.  The number is
+#: also ``robust.TUNING_STREAM``'s; kept, since changing it would change every committed run
+#: with extra rounds.  The two feed unrelated draws (a JAX PRNG seed of an SA round here, a
+#: numpy sample generator there), so a shared SeedSequence couples nothing either consumes.
 EXTENSION_STREAM = 16003
 
 _FROM_ANNEAL = ("make_annealer", "restart_after", "KERNEL_KEYS", "RESTART_FRACTION")
