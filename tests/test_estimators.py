@@ -927,10 +927,6 @@ def test_the_portfolio_rule_and_its_members():
     assert pick_member([0.99, 0.96], [95.0, 120.0], 0.95, min_y_d=100.0) == 1
     assert pick_member([0.99, 0.96], [95.0, 90.0], 0.95, min_y_d=100.0) == 0
     assert pick_member([0.97, 0.99], [100.0, np.nan], 0.95, min_y_d=100.0) == 0
-    # none admitted: the more reliable of those that keep the floor, not a slower one
-    assert pick_member([0.93, 0.80], [60.0, 105.0], 0.95, min_y_d=100.0) == 1
-    assert pick_member([0.93, 0.80, 0.85], [60.0, 105.0, 101.0], 0.95, min_y_d=100.0) == 2
-    assert pick_member([0.93, 0.80], [60.0, 105.0], 0.95) == 0  # no floor: the bound alone
     first = {"robust_start": "best", "bands": "3sigma", "chance_weight": 100.0}
     fast = {**robust.FAST_MEMBER, "chance_weight": 100.0}
     assert robust.FIRM_MEMBER == {**robust.FAST_MEMBER, "chance_weight": 1000.0}

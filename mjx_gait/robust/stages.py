@@ -386,8 +386,7 @@ def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) ->
     own floors, and, with a speed floor (``cfg["min_y_d"]`` > 0 [mm]), whose mean Y_d there
     is ≥ that floor, as the stage's own robust-feasibility asks.  The pick: the admitted
     design of largest mean Y_d on the selection samples;
-    with none admitted, the one of largest lower bound (under a speed floor, of those whose
-    mean Y_d there reaches it, where any does); with no robust-feasible best at
+    with none admitted, the one of largest lower bound; with no robust-feasible best at
     all, the first member (as a run without the portfolio).  Ties go to the earlier member.
     """
     from mjx_gait import uncertainty as unc
@@ -437,14 +436,12 @@ def pick_member(lower, mean_y_d, target: float, min_y_d: float = 0.0) -> int:
     """``choose_member``'s rule on its figures → the index kept: of those admitted (``lower``,
     the exact lower bound of the feasible fraction, ≥ ``target``; with ``min_y_d`` > 0 [mm],
     ``mean_y_d`` ≥ it too), the one of largest ``mean_y_d`` [mm] (NaN counts as -inf); with
-    none, the one of largest ``lower`` among those at or above the speed floor, and where none
-    is (or without a floor), among all; ties: the first."""
+    none, the one of largest ``lower``; ties: the first."""
     lower, mean = np.asarray(lower, float), np.asarray(mean_y_d, float)
     admitted = [j for j in range(len(lower)) if _admitted(lower[j], mean[j], target, min_y_d)]
     if admitted:
         return max(admitted, key=lambda j: (np.nan_to_num(mean[j], nan=-np.inf), -j))
-    fast = [j for j in range(len(lower)) if min_y_d > 0 and mean[j] >= min_y_d]
-    return max(fast or range(len(lower)), key=lambda j: (lower[j], -j))
+    return max(range(len(lower)), key=lambda j: (lower[j], -j))
 
 
 def _y_d(best: dict):
