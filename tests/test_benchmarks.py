@@ -92,3 +92,21 @@ def test_search_benchmark_refuses_a_bad_method_before_measuring_anything(tmp_pat
         (line,) = r.stderr.strip().splitlines()
         assert line.startswith("search.py: error: --methods") and words in line
     assert not os.listdir(tmp_path)
+
+
+def test_incumbents_benchmark_scores_every_incumbent_of_a_run():
+    r = _bench("incumbents", RUN, "--samples", "2", "--json")
+    assert r.returncode == 0, r.stderr[-2000:]
+    doc = _last_json(r.stdout)
+    with open(os.path.join(RUN, "results.json")) as fh:
+        history = json.load(fh)["deterministic"]["history"]
+    assert [row["iteration"] for row in doc["rows"]] == [h["iteration"] for h in history
+                                                         if "design" in h]  # fmt: skip
+    for row in doc["rows"]:
+        assert row["feasible_fraction"] in (0.0, 0.5, 1.0)
+        lo, hi = row["interval_95"]
+        assert lo <= row["feasible_fraction"] <= hi
+    bad = _bench("incumbents", RUN, "--uncertainty", "nope")
+    assert bad.returncode == 2
+    (line,) = bad.stderr.strip().splitlines()
+    assert line.startswith("incumbents.py: error: unknown error model 'nope'")
