@@ -79,7 +79,7 @@ def main(argv=None) -> int:
             "robust_feasible": bool(b["feasible"]), "iteration": b["iteration"],
             "own": {k: b["outcome"].get(k) for k in ("y_d", "feasible_fraction", "floors")},
         }  # fmt: skip
-        rows = [r for r in rob["history"] if "design" in r and not r.get("event")]
+        rows = robust.history_designs(rob)
         if rows and not b["feasible"]:  # robust-feasible once, dropped at a renewal later
             r = rows[-1]
             designs[f"{name}, it. {r['iteration']}"] = {

@@ -56,8 +56,7 @@ def main(argv=None) -> int:
     rows = []
     try:
         for run, doc in docs.items():
-            found = [r for r in doc["deterministic"]["history"]
-                     if "design" in r and not r.get("event")]  # fmt: skip
+            found = robust.history_designs(doc["deterministic"])
             if not found:
                 print(f"| {run} | — | no incumbent | | |")
                 continue

@@ -149,7 +149,7 @@ def main(argv=None) -> int:
                 seed=seed + 1, config=robust.robust_config(cfg), progress=False,
             )  # fmt: skip
             wall = time.perf_counter() - t0
-            found = [r for r in rob["history"] if "design" in r and not r.get("event")]
+            found = robust.history_designs(rob)
             picks = {"best": (rob["best"]["design"], bool(rob["best"]["feasible"]))}
             if found and not rob["best"]["feasible"]:
                 picks["last robust-feasible"] = (found[-1]["design"], True)

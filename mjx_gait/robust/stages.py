@@ -171,6 +171,13 @@ def pipeline(
 N_INCUMBENTS = 8  #: the deterministic incumbents that ``robust_start`` scores
 
 
+def history_designs(stage: dict) -> list[dict]:
+    """The design rows of a stage record's ``history`` (``results.json``'s ``deterministic``
+    or ``robust``), in order, events (restarts, renewals) left out: for the deterministic
+    stage its incumbents, for the robust stage its robust-feasible designs."""
+    return [r for r in stage["history"] if "design" in r and not r.get("event")]
+
+
 def robust_start(objective, det: dict, how: str = "best", last: int = N_INCUMBENTS):
     """The robust stage's start (docs/robust.md "Where the robust stage starts") → (design
     (4, 5) [deg], the record results.json keeps as ``robust.start``).
@@ -193,7 +200,7 @@ def robust_start(objective, det: dict, how: str = "best", last: int = N_INCUMBEN
     record = {"how": how, "iteration": int(det["best"]["iteration"])}
     if how == "best":
         return best, record
-    rows = [r for r in det["history"] if "design" in r and not r.get("event")][-int(last):]
+    rows = history_designs(det)[-int(last):]
     rows = [r for r in rows if not np.array_equal(np.asarray(r["design"], float), best)]
     cands = [(int(det["best"]["iteration"]), best)]
     cands += [(int(r["iteration"]), np.asarray(r["design"], float)) for r in reversed(rows)]
