@@ -44,8 +44,10 @@ def main(argv=None) -> int:
         finally:
             ev.close()
         if rec is None:
-            print(f"{run}: nothing to check (robust best robust-feasible, or the deterministic "
-                  "design)")
+            print(
+                f"{run}: nothing to check (robust best robust-feasible, or the deterministic "
+                "design)"
+            )
             continue
         print(f"{run} ({time.perf_counter() - t0:.0f} s):")
         print(robust.describe_delivery(rec))

@@ -71,14 +71,27 @@ def main(argv=None) -> int:
                              "interval_95": [float(lo), float(hi)],
                              "mean_y_d": float(y) if np.isfinite(y) else None})  # fmt: skip
                 mean = "n/a" if not np.isfinite(y) else f"{float(y):.1f} mm"
-                print(f"| {os.path.basename(run.rstrip('/'))} | {r['iteration']} | "
-                      f"{r['y_d']:.1f} mm | {k / args.samples:.3f} [{lo:.3f}, {hi:.3f}] | "
-                      f"{mean} |", flush=True)
+                print(
+                    f"| {os.path.basename(run.rstrip('/'))} | {r['iteration']} | "
+                    f"{r['y_d']:.1f} mm | {k / args.samples:.3f} [{lo:.3f}, {hi:.3f}] | "
+                    f"{mean} |",
+                    flush=True,
+                )
     finally:
         ev.close()
     if args.json:
-        print(json.dumps({"kind": "incumbents", "error_model": model.name, "samples": args.samples,
-                          "stream": robust.TUNING_STREAM, "mc_seed": MC_SEED, "rows": rows}))
+        print(
+            json.dumps(
+                {
+                    "kind": "incumbents",
+                    "error_model": model.name,
+                    "samples": args.samples,
+                    "stream": robust.TUNING_STREAM,
+                    "mc_seed": MC_SEED,
+                    "rows": rows,
+                }
+            )
+        )
     return 0
 
 

@@ -72,24 +72,40 @@ def _parse_config(spec: str):
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--start", action="append", required=True,
-                   help="a robust run folder whose deterministic best is the start")
-    p.add_argument("--config", action="append", default=None,
-                   help="NAME=METHOD:K:P[:KEY=VALUE,...]")
-    p.add_argument("--proposals", type=int, default=100,
-                   help="budget: proposals of 32 samples each (equal for every config)")
+    p.add_argument(
+        "--start",
+        action="append",
+        required=True,
+        help="a robust run folder whose deterministic best is the start",
+    )
+    p.add_argument(
+        "--config", action="append", default=None, help="NAME=METHOD:K:P[:KEY=VALUE,...]"
+    )
+    p.add_argument(
+        "--proposals",
+        type=int,
+        default=100,
+        help="budget: proposals of 32 samples each (equal for every config)",
+    )
     p.add_argument("--uncertainty", default="hobby")
     p.add_argument("--target", type=float, default=0.9)
     p.add_argument("--confidence", type=float, default=0.9)
     p.add_argument("--bands", default="none")
     p.add_argument("--chance-weight", type=float, default=1000.0)
     p.add_argument("--samples", type=int, default=256)
-    p.add_argument("--start-pick", choices=ROBUST_STARTS, default="best",
-                   help="the robust stage's start: best (the deterministic best) or incumbents "
-                   "(robust.robust_start: the deterministic incumbent of least robust F)")
-    p.add_argument("--seeds", default=None,
-                   help="comma-separated robust seeds, each run from every start with every "
-                   "config (default: each start folder's own seed)")
+    p.add_argument(
+        "--start-pick",
+        choices=ROBUST_STARTS,
+        default="best",
+        help="the robust stage's start: best (the deterministic best) or incumbents "
+        "(robust.robust_start: the deterministic incumbent of least robust F)",
+    )
+    p.add_argument(
+        "--seeds",
+        default=None,
+        help="comma-separated robust seeds, each run from every start with every "
+        "config (default: each start folder's own seed)",
+    )
     p.add_argument("--out", default="runs/robust-study")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
@@ -170,10 +186,13 @@ def main(argv=None) -> int:
                     "mean_y_d": float(est.mean.y_d[0]),
                 })  # fmt: skip
                 r = rows[-1]
-                print(f"| {os.path.basename(run.rstrip('/'))} | {seed} | {name} | {iterations} | "
-                      f"{r['wall_s']:.0f} s | {pick} | {'yes' if own else 'no'} | "
-                      f"{r['feasible_fraction']:.3f} [{lo:.3f}, {hi:.3f}] | "
-                      f"{r['standing_fraction']:.3f} | {r['mean_y_d']:.1f} mm |", flush=True)
+                print(
+                    f"| {os.path.basename(run.rstrip('/'))} | {seed} | {name} | {iterations} | "
+                    f"{r['wall_s']:.0f} s | {pick} | {'yes' if own else 'no'} | "
+                    f"{r['feasible_fraction']:.3f} [{lo:.3f}, {hi:.3f}] | "
+                    f"{r['standing_fraction']:.3f} | {r['mean_y_d']:.1f} mm |",
+                    flush=True,
+                )
     ev.close()
     out = {"kind": "robust-study", "error_model": model.to_dict(), "samples": args.samples,
            "stream": robust.TUNING_STREAM, "mc_seed": MC_SEED, "proposals": args.proposals,

@@ -313,12 +313,16 @@ def delivered(det: dict, rob: dict | None) -> tuple[dict, str]:
         return det["best"], "deterministic best (the robust best is not feasible)"
     figs = {k: v["feasible_fraction"] for k, v in check["designs"].items()}
     if check["delivered"] == "robust_best":
-        return rob["best"], (f"robust best (not robust-feasible; delivered: feasible on "
-                             f"{figs['robust_best']:.3f} of the check's samples, the "
-                             f"deterministic {figs['deterministic']:.3f})")
-    return det["best"], (f"deterministic best (the robust best is not feasible; delivered: "
-                         f"feasible on {figs['deterministic']:.3f} of the check's samples, the "
-                         f"robust best {figs['robust_best']:.3f})")
+        return rob["best"], (
+            f"robust best (not robust-feasible; delivered: feasible on "
+            f"{figs['robust_best']:.3f} of the check's samples, the "
+            f"deterministic {figs['deterministic']:.3f})"
+        )
+    return det["best"], (
+        f"deterministic best (the robust best is not feasible; delivered: "
+        f"feasible on {figs['deterministic']:.3f} of the check's samples, the "
+        f"robust best {figs['robust_best']:.3f})"
+    )
 
 
 def final_best(doc) -> dict:

@@ -409,8 +409,13 @@ class _Loop:
         # the best by F of the set that ends here: a candidate of the robust stage's final
         # selection (robust.reselect), which re-scores a run's stage bests on fresh samples
         bv = float(b.best_value)
-        self.stage_bests.append({"iteration": it - 1, "design": res.design_list(b.best_design),
-                                 "objective": round(bv, 4) if np.isfinite(bv) else None})
+        self.stage_bests.append(
+            {
+                "iteration": it - 1,
+                "design": res.design_list(b.best_design),
+                "objective": round(bv, 4) if np.isfinite(bv) else None,
+            }
+        )
         cur = np.asarray(self.kernel.current(s), float)
         w = len(cur)
         incumbents = np.stack(

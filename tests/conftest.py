@@ -199,5 +199,7 @@ if _COMPILE_LOG:
         _spent.update(trace=0.0, compile=0.0)
         yield
         with open(_COMPILE_LOG, "a") as f:
-            f.write(f"{_spent['trace'] + _spent['compile']:.1f} {_spent['trace']:.1f} "
-                    f"{_spent['compile']:.1f} {item.nodeid}\n")
+            f.write(
+                f"{_spent['trace'] + _spent['compile']:.1f} {_spent['trace']:.1f} "
+                f"{_spent['compile']:.1f} {item.nodeid}\n"
+            )

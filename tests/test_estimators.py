@@ -479,8 +479,9 @@ def test_a_soft_chance_sees_a_sample_move_before_it_crosses_its_limit():
     d[0, 1, 0], d[1, 1, 0] = 3.0, 3.2  # slopes 587 and 560 deg per unit friction
     got = {}
     for tau in (0.0, 1e-9, 0.1):
-        f = robust.SampledObjective(FakeEvaluator(), cfg(screen=16, bands="none",
-                                                          chance_softness=tau))
+        f = robust.SampledObjective(
+            FakeEvaluator(), cfg(screen=16, bands="none", chance_softness=tau)
+        )
         f.renew(0)
         got[tau] = f(d)
     hard = got[0.0]
@@ -489,7 +490,8 @@ def test_a_soft_chance_sees_a_sample_move_before_it_crosses_its_limit():
     assert counts[0] == counts[1] < 16  # the same count, and not all feasible
     lower = hard.outcome["feasible_lower"]
     assert lower[0] == lower[1] and hard.value[1] - hard.value[0] == pytest.approx(
-        (3.0**2 - 3.2**2) * -1.0)  # only the speed differs: the flatter V is slower
+        (3.0**2 - 3.2**2) * -1.0
+    )  # only the speed differs: the flatter V is slower
     np.testing.assert_allclose(got[1e-9].value, hard.value)
     soft = got[0.1]
     assert soft.value[1] < soft.value[0]  # the soft chance pays for the flatter V
@@ -801,9 +803,11 @@ def test_the_final_selection_keeps_the_candidate_that_holds_on_fresh_samples():
     sharp, flat, between = (_fake_design(v) for v in (0.0, 6.9, 6.0))
     run = _run_record(sharp, feasible=True, iteration=29)
     run["best"]["objective"] = -200.0
-    run["stage_bests"] = [{"iteration": 9, "design": flat.tolist(), "objective": -150.0},
-                          {"iteration": 19, "design": between.tolist(), "objective": -160.0},
-                          {"iteration": 24, "design": between.tolist(), "objective": -161.0}]
+    run["stage_bests"] = [
+        {"iteration": 9, "design": flat.tolist(), "objective": -150.0},
+        {"iteration": 19, "design": between.tolist(), "objective": -160.0},
+        {"iteration": 24, "design": between.tolist(), "objective": -161.0},
+    ]
 
     ev = RecordingEvaluator()
     out = robust.reselect(run, ev, c, start=between)

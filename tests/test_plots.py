@@ -97,8 +97,13 @@ def test_compared_designs_shows_the_robust_design_only_when_robust_feasible():
     doc["robust"]["best"]["feasible"] = False
     assert list(plots.compared_designs(doc)) == ["deterministic"]
     # not robust-feasible, but delivered by the delivery check: drawn as robust_best
-    doc["robust"]["delivery"] = {"delivered": "robust_best", "designs": {
-        "robust_best": {"feasible_fraction": 0.5}, "deterministic": {"feasible_fraction": 0.1}}}
+    doc["robust"]["delivery"] = {
+        "delivered": "robust_best",
+        "designs": {
+            "robust_best": {"feasible_fraction": 0.5},
+            "deterministic": {"feasible_fraction": 0.1},
+        },
+    }
     assert list(plots.compared_designs(doc)) == ["deterministic", "robust_best"]
     assert "fig13_gf1.png" in plots._figure_makers(doc, None)
     doc["robust"]["delivery"]["delivered"] = "deterministic"

@@ -122,8 +122,20 @@ def test_robust_results_design_reads_back(tiny_run):
 
 def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
     proc = run_cli(
-        "--start", "paper-initial", "--method", "sa", "--iterations", "1", "--extra-rounds",
-        "1", "--robust-iterations", "2", "--mc-samples", "2", "--out", str(tmp_path),
+        "--start",
+        "paper-initial",
+        "--method",
+        "sa",
+        "--iterations",
+        "1",
+        "--extra-rounds",
+        "1",
+        "--robust-iterations",
+        "2",
+        "--mc-samples",
+        "2",
+        "--out",
+        str(tmp_path),
     )  # fmt: skip  (1 design x 2 samples: the MJX program of a deterministic search's B <= 2)
     assert proc.returncode == 0, proc.stderr
     doc = json.loads((tmp_path / "results.json").read_text())
@@ -147,23 +159,31 @@ def test_robust_stage_skipped_when_no_feasible_design(tmp_path):
         (["--estimator", "mc"], "argument --estimator: invalid choice"),
         (["--sigma-rule", "cdx"], "argument --sigma-rule: invalid choice"),
         (["--band-sigmas", "0"], "argument --band-sigmas: must be > 0, got 0"),
-        (["--estimator", "fosm", "--band-sigmas", "2"],
-         "band_sigmas applies to the sample and sigma estimators"),
+        (
+            ["--estimator", "fosm", "--band-sigmas", "2"],
+            "band_sigmas applies to the sample and sigma estimators",
+        ),
         (["--estimator", "fosm", "--portfolio"], "use --no-portfolio with --estimator fosm"),
         (["--selection-samples", "0"], "argument --selection-samples: must be"),
         (["--min-y-d", "-5"], "argument --min-y-d: must be >= 0, got -5"),
-        (["--estimator", "fosm", "--no-portfolio", "--min-y-d", "100"],
-         "min_y_d applies to the sample and sigma estimators"),
+        (
+            ["--estimator", "fosm", "--no-portfolio", "--min-y-d", "100"],
+            "min_y_d applies to the sample and sigma estimators",
+        ),
         (["--screen", "0"], "argument --screen: must be"),
         (["--chance-softness", "-0.1"], "argument --chance-softness: must be >= 0"),
         (["--robust-step-start", "2"], "robust_step_start must be in (0, 1]"),
         (["--robust-t-start", "0"], "argument --robust-t-start: must be > 0"),
-        (["--estimator", "fosm", "--no-portfolio", "--chance-softness", "0.1"],
-         "chance_softness applies to the sample and sigma estimators"),
+        (
+            ["--estimator", "fosm", "--no-portfolio", "--chance-softness", "0.1"],
+            "chance_softness applies to the sample and sigma estimators",
+        ),
         (["--reselect", "-1"], "argument --reselect: must be"),
         (["--reselect", "3", "--estimator", "sigma"], "reselect applies to the sample estimator"),
-        (["--reselect", "3", "--reselect-samples", "8"],
-         "reselect_samples 8 cannot show the target 0.95 at confidence 0.8"),
+        (
+            ["--reselect", "3", "--reselect-samples", "8"],
+            "reselect_samples 8 cannot show the target 0.95 at confidence 0.8",
+        ),
     ],
 )
 def test_bad_estimator_options_get_one_line(tmp_path, args, message):
@@ -479,7 +499,11 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
 
     sens = sens_cli.parse_args(hint.split("for it: python -m mjx_gait.sensitivity ")[1].split())
     assert (sens.design, sens.uncertainty, sens.parts, sens.target) == (
-        "runs/h/results.json", "hobby", ("tolerance",), 0.8)  # the command is one it takes
+        "runs/h/results.json",
+        "hobby",
+        ("tolerance",),
+        0.8,
+    )  # the command is one it takes
     met = {**doc, "robust": {**rob, "best": {**rob["best"], "feasible": True}}}
     assert robust.trim_hint(met, "x") is None
     assert robust.trim_hint({**doc, "robust": None}, "x") is None

@@ -335,8 +335,9 @@ def load_design(spec: str, bounds: bool = True):
     return res.read_design_from(spec, bounds=bounds)
 
 
-def write_extras(args, doc: dict, out_dir: str, model, best: dict, floor, prog: str,
-                 engine: str = "jax") -> None:
+def write_extras(
+    args, doc: dict, out_dir: str, model, best: dict, floor, prog: str, engine: str = "jax"
+) -> None:
     """Figures (unless ``--no-figures``) and the ``--video``, after the results files
     are written: a failure here prints one line and never changes the exit status.
     Fig. 5's trajectories are simulated in the run's ``engine`` (``--engine c``: C MuJoCo,

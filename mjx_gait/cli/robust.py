@@ -356,8 +356,7 @@ def main(argv=None) -> int:
     hint = robust.trim_hint(doc, os.path.join(out_dir, "results.json"))
     if hint:
         print(hint)
-    write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG,
-                 cfg["engine"])
+    write_extras(args, doc, out_dir, model, res.final_best(doc), cfg["mean"], PROG, cfg["engine"])
     if not args.no_figures and robust.error_model(cfg).floor_only:
         # the samples on the run's engine; FOSM's band from MJX where it was built
         report_sweeps(doc, out_dir, evaluate, cfg, jacobians=mjx[0] if mjx else None)

@@ -359,8 +359,11 @@ def check_estimator(cfg: dict) -> None:
     if cfg["sigma_rule"] not in SIGMA_RULES:
         raise ValueError(f"sigma_rule must be one of {', '.join(SIGMA_RULES)}, got "
                          f"{cfg['sigma_rule']!r}")  # fmt: skip
-    if (float(cfg.get("chance_softness", 0.0)) > 0 and cfg["estimator"] == "sigma"
-            and cfg["sigma_rule"] == "cd"):
+    if (
+        float(cfg.get("chance_softness", 0.0)) > 0
+        and cfg["estimator"] == "sigma"
+        and cfg["sigma_rule"] == "cd"
+    ):
         raise ValueError("chance_softness does not apply to sigma_rule 'cd': its Gaussian "
                          "chance is smooth already")  # fmt: skip
     if cfg["estimator"] == "sample":

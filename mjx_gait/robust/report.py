@@ -153,8 +153,10 @@ def summary(doc: dict, walls: dict) -> str:
         port = rob.get("portfolio")
         if port:
             m = port["members"][port["chosen"]]
-            lines.append(f"  kept from robust stage {port['chosen'] + 1} of "
-                         f"{len(port['members'])} ({describe_member(m)}; the portfolio)")
+            lines.append(
+                f"  kept from robust stage {port['chosen'] + 1} of "
+                f"{len(port['members'])} ({describe_member(m)}; the portfolio)"
+            )
         if not b["feasible"]:
             lines.append("  delivered design: " + res.delivered(doc["deterministic"], rob)[1])
     engines = stage_engines(doc)
@@ -173,9 +175,11 @@ def trim_hint(doc: dict, results_path: str) -> str | None:
     rob, cfg = doc.get("robust"), doc["config"]
     if not rob or rob["best"]["feasible"] or cfg.get("estimator") == "fosm":
         return None
-    return (f"the target {cfg['target']:g} was not met; which error must be trimmed to what "
-            f"for it: python -m mjx_gait.sensitivity --design {results_path} --uncertainty "
-            f"{_model_arg(cfg, results_path)} --parts tolerance --target {cfg['target']:g}")
+    return (
+        f"the target {cfg['target']:g} was not met; which error must be trimmed to what "
+        f"for it: python -m mjx_gait.sensitivity --design {results_path} --uncertainty "
+        f"{_model_arg(cfg, results_path)} --parts tolerance --target {cfg['target']:g}"
+    )
 
 
 def _model_arg(cfg: dict, results_path: str) -> str:

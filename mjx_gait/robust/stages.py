@@ -200,7 +200,7 @@ def robust_start(objective, det: dict, how: str = "best", last: int = N_INCUMBEN
     record = {"how": how, "iteration": int(det["best"]["iteration"])}
     if how == "best":
         return best, record
-    rows = history_designs(det)[-int(last):]
+    rows = history_designs(det)[-int(last) :]
     rows = [r for r in rows if not np.array_equal(np.asarray(r["design"], float), best)]
     cands = [(int(det["best"]["iteration"]), best)]
     cands += [(int(r["iteration"]), np.asarray(r["design"], float)) for r in reversed(rows)]
@@ -223,8 +223,10 @@ def describe_start(record: dict) -> str:
         return f"robust stage: starts from the deterministic best (it. {record['iteration']})"
     f = record.get("objective")
     score = "no finite F" if f is None else f"robust F {f:.1f}"
-    return (f"robust stage: starts from the deterministic incumbent of it. {record['iteration']} "
-            f"({score}, the least of {record['proposals']} incumbents on the first floor set)")
+    return (
+        f"robust stage: starts from the deterministic incumbent of it. {record['iteration']} "
+        f"({score}, the least of {record['proposals']} incumbents on the first floor set)"
+    )
 
 
 def reselect(run: dict, evaluate, cfg: dict, start=None) -> dict:
@@ -407,8 +409,12 @@ def choose_member(runs: list[dict], members: list[dict], evaluate, cfg: dict) ->
     seed = floor_seed(SELECTION_STREAM, cfg["seed"])
     floor = float(cfg.get("min_y_d", 0.0))  # [mm]; 0: no speed floor
     rule = "largest mean Y_d of those whose exact lower bound >= target"
-    record = {"members": rows, "selection_samples": n, "selection_seed": seed,
-              "rule": rule + (f" and mean Y_d >= {floor:g} mm" if floor > 0 else "")}
+    record = {
+        "members": rows,
+        "selection_samples": n,
+        "selection_seed": seed,
+        "rule": rule + (f" and mean Y_d >= {floor:g} mm" if floor > 0 else ""),
+    }
     pick = 0
     if feasible:
         x = np.stack([np.asarray(runs[i]["best"]["design"], float) for i in feasible])
