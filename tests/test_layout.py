@@ -198,3 +198,13 @@ def test_key_poses_runs_in_numpy_and_in_jax_alike():
     assert np.all(host[:, :, [2, 7]] >= 0)
     one = gait.key_poses(designs[0].tolist())  # a nested list is numpy input too
     np.testing.assert_array_equal(one, host[0])
+
+
+def test_the_code_passes_ruff_check_and_ruff_format():
+    """``ruff check`` and ``ruff format --check`` over the repository (pyproject's
+    settings; ruff is a test dependency): a lint or layout slip fails the suite."""
+    root = PACKAGE.parent
+    for cmd in (["check", "."], ["format", "--check", "."]):
+        proc = subprocess.run([sys.executable, "-m", "ruff", *cmd], cwd=root,
+                              capture_output=True, text=True)  # fmt: skip
+        assert proc.returncode == 0, f"ruff {' '.join(cmd)}:\n{proc.stdout[-3000:]}{proc.stderr}"
