@@ -152,6 +152,7 @@ def run(
       resume: a snapshot to continue: with the same objective and config the
         result is exactly that of the uninterrupted run.
     """
+    check_seed(seed)
     if iterations is None:
         iterations = default_iterations(method)
     loop = _Loop(objective, np.asarray(start, dtype=float), method, iterations, seed, config)
@@ -180,6 +181,13 @@ def run(
     if checkpoint is not None and iterations == loop.done:
         checkpoint(loop.snapshot(loop.done))
     return loop.result()
+
+
+def check_seed(seed) -> None:
+    """A run's seed must be a whole number >= 0: it enters numpy ``SeedSequence``s (extra
+    rounds, floor sets), which refuse negative entropy (``ValueError``, one line)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
 
 
 def round_seed(seed: int, round_: int) -> int:

@@ -170,7 +170,9 @@ def _bad_inputs(tmp):
         ("robust", ["--sigma", "-0.01,0.01"], "argument --sigma: must be >= 0"),
         ("robust", ["--sigma", "0.01,nan"], "argument --sigma: must be finite"),
         ("sa", ["--friction", "nan"], "argument --friction: must be finite"),
-        ("sa", ["--seed", "-3", "--iterations", "-1"], "argument --iterations: must be > 0"),
+        ("sa", ["--seed", "-3", "--iterations", "-1"], "argument --seed: must be >= 0, got -3"),
+        ("robust", ["--seed", "-1"], "argument --seed: must be >= 0, got -1"),
+        ("sa", ["--iterations", "-1"], "argument --iterations: must be > 0"),
     ]
 
 

@@ -805,3 +805,20 @@ def test_one_table_formatter_gives_tab3_and_the_robust_tables():
         "   11  incumbent dropped",
         "   12        -        -       -       -    -  Feasible",
     ]
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True])
+def test_a_seed_that_is_not_a_whole_number_from_zero_is_refused_before_any_evaluation(seed):
+    """A negative seed used to run the whole deterministic stage and then stop in numpy's
+    ``SeedSequence`` (extra rounds, floor sets); ``search.run`` and the robust config refuse
+    it first, in one line."""
+    from mjx_gait import robust, search
+
+    def objective(designs):
+        raise AssertionError("evaluated before the seed was checked")
+
+    with pytest.raises(ValueError, match="seed must be a whole number >= 0"):
+        search.run(objective, mg.PRESETS["paper-initial"], iterations=2, seed=seed)
+    with pytest.raises(ValueError, match="seed must be a whole number >= 0"):
+        robust.config(seed=seed)
+    assert robust.config(seed=0)["seed"] == 0

@@ -166,7 +166,9 @@ def add_run_args(p: argparse.ArgumentParser, engine_help: str | None = None) -> 
         help=f"iterations of the deterministic search (default {SA_ITERATIONS} for --method sa, "
         f"{BATCH_ITERATIONS} for the batch methods)",
     )  # fmt: skip
-    p.add_argument("--seed", type=int, default=None, help=f"PRNG seed (default {DEFAULTS['seed']})")
+    p.add_argument(
+        "--seed", type=nonnegative_int, default=None, help=f"PRNG seed (default {DEFAULTS['seed']})"
+    )
     p.add_argument(
         "--method", choices=METHODS, default=None,
         help=f"restarts: K SA chains in one batch, a stagnating chain restarted from the best "

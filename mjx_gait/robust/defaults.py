@@ -277,6 +277,7 @@ def complete_config(cfg: dict) -> dict:
     by its method, the robust stage's by ``ROBUST_ITERATIONS[estimator]``), and the move
     sizes that are None by estimator (``ROBUST_STEPS``), checked
     (``ValueError`` with a one-line message)."""
+    search.check_seed(cfg.get("seed", 0))
     cfg = search.resolve_iterations(cfg)
     if cfg.get("robust_iterations") is None:
         check_estimator(dict(cfg, robust_iterations=1))
