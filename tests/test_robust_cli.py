@@ -8,6 +8,7 @@ import pytest
 from conftest import run_module
 
 from mjx_gait import results as res
+from mjx_gait import robust
 from mjx_gait import uncertainty as unc
 
 
@@ -37,8 +38,11 @@ def test_pipeline_writes_all_sections_and_tables(tiny_run):
     assert r["estimator"] == "sample" and r["floors"] == 8 and r["screen"] == 4
     assert len(r["floor_seeds"]) == 1  # 4 iterations: one set
     assert (r["target"], r["confidence"], r["bound"]) == (0.8, 0.8, "exact")  # reachable: 8/8
-    # no hint of what to trim where the target was met (the CLI prints the line otherwise)
-    assert ("was not met; which error must be trimmed" in proc.stdout) == (not rob["feasible"])
+    # the verdict on the validation's fresh samples, and the hint of what to trim only where
+    # it says the target was missed (4 samples cannot show 0.8: 4 of 4 give L = 0.67)
+    met, line = robust.target_verdict(doc)
+    assert line in proc.stdout and met is False
+    assert ("which error must be trimmed to what" in proc.stdout) == (not met)
     # the tiny run starts from a robust-feasible design: the feasible branches below run
     assert rob["feasible"] and rob["outcome"]["floors"] == 8
     assert rob["outcome"]["feasible_lower"] == pytest.approx(0.2 ** (1 / 8), abs=1e-4)
@@ -492,20 +496,35 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     assert "delivered design: " in robust.summary(doc, {})
     hint = robust.trim_hint(doc, "runs/h/results.json")
     assert cfg["target"] == 0.8  # --quick's
-    assert hint == ("the target 0.8 was not met; which error must be trimmed to what for it: "
+    assert hint == ("which error must be trimmed to what for the target 0.8: "
                     "python -m mjx_gait.sensitivity --design runs/h/results.json --uncertainty "
                     "hobby --parts tolerance --target 0.8")  # fmt: skip
     from mjx_gait.cli import sensitivity as sens_cli
 
-    sens = sens_cli.parse_args(hint.split("for it: python -m mjx_gait.sensitivity ")[1].split())
+    sens = sens_cli.parse_args(hint.split(": python -m mjx_gait.sensitivity ")[1].split())
     assert (sens.design, sens.uncertainty, sens.parts, sens.target) == (
         "runs/h/results.json",
         "hobby",
         ("tolerance",),
         0.8,
     )  # the command is one it takes
-    met = {**doc, "robust": {**rob, "best": {**rob["best"], "feasible": True}}}
-    assert robust.trim_hint(met, "x") is None
+    # the judge is the validation: every fresh sample feasible and the speed floor held
+    n, fig = v["samples"], v["designs"][name]
+    assert robust.target_verdict(doc)[0] is bool(
+        unc.exact_lower(round(fig["feasible_fraction"] * n), n, cfg["confidence"]) >= 0.8
+        and fig["mc_mean_y_d"] >= cfg["min_y_d"]
+    )
+    good = {**v, "samples": 1024, "designs": {**v["designs"], name: {
+        **fig, "feasible_fraction": 1.0, "mc_mean_y_d": cfg["min_y_d"] + 1.0}}}  # fmt: skip
+    met = {**doc, "validation": good}
+    assert robust.target_verdict(met)[0] is True and robust.trim_hint(met, "x") is None
+    # robust-feasible on the stage's own samples is not enough: fresh ones 500 mm short
+    stage_only = {**doc, "robust": {**rob, "best": {**rob["best"], "feasible": True}},
+                  "validation": {**v, "designs": {"robust": fig}}}  # fmt: skip
+    verdict = robust.target_verdict(stage_only)
+    assert verdict[0] is False and "speed floor 500 mm: short" in verdict[1]
+    assert "though it was robust-feasible" in verdict[1]
+    assert robust.trim_hint(stage_only, "x").startswith("which error must be trimmed")
     assert robust.trim_hint({**doc, "robust": None}, "x") is None
     assert robust.trim_hint({**doc, "config": {**doc["config"], "estimator": "fosm"}}, "x") is None
 

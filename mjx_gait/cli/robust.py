@@ -353,6 +353,9 @@ def main(argv=None) -> int:
     print(robust.format_validation(doc["validation"]))
     print(robust.summary(doc, walls))
     print(f"wrote {os.path.join(out_dir, 'results.json')} and the CSV tables")
+    verdict = robust.target_verdict(doc)
+    if verdict:
+        print(verdict[1])
     hint = robust.trim_hint(doc, os.path.join(out_dir, "results.json"))
     if hint:
         print(hint)

@@ -82,6 +82,7 @@ from mjx_gait.robust.report import (
     stage_engines,
     summary,
     tables,
+    target_verdict,
     trim_hint,
 )
 from mjx_gait.robust.stages import (
@@ -150,6 +151,7 @@ __all__ = [
     "stage_objective",
     "summary",
     "tables",
+    "target_verdict",
     "trim_hint",
     "validate",
     "validated_designs",

@@ -166,18 +166,81 @@ def summary(doc: dict, walls: dict) -> str:
     return "\n".join(lines)
 
 
+def delivered_validation(doc: dict) -> tuple[str, dict] | None:
+    """The validation's figures of the design the run delivers (``res.delivered``'s rule):
+    (its name in ``validation.designs``: "robust", "robust_best" or "deterministic"; that
+    entry), or None where the run has no robust stage or no validation."""
+    rob, designs = doc.get("robust"), (doc.get("validation") or {}).get("designs") or {}
+    if not rob or not designs:
+        return None
+    best = res.delivered(doc["deterministic"], rob)[0]
+    if best is not rob["best"]:
+        name = "deterministic"
+    else:
+        name = "robust" if rob["best"].get("feasible") is True else "robust_best"
+    return (name, designs[name]) if name in designs else None
+
+
+def target_verdict(doc: dict) -> tuple[bool, str] | None:
+    """Whether the delivered design meets the run's chance target on the validation's fresh
+    samples, the judge the optimizer never saw: (met, the sentence that says so), or None
+    (no robust stage, no validation, or FOSM, which has no chance target).
+
+    Met means the one-sided exact (Clopper–Pearson) lower bound of its feasible fraction at
+    the run's ``confidence`` reaches ``target``, and its mean Y_d reaches the speed floor
+    (``min_y_d``, where one was set).  This can differ from the robust stage's own verdict
+    (``robust.best.feasible``) both ways: the stage judges on its last P samples."""
+    cfg = doc["config"]
+    got = delivered_validation(doc)
+    if (got is None or cfg.get("estimator") == "fosm" or cfg.get("confidence") is None
+            or "feasible_fraction" not in got[1]):  # fmt: skip
+        return None
+    from mjx_gait import uncertainty as unc  # scipy's beta; JAX is loaded by then
+
+    name, v = got
+    n = int(doc["validation"]["samples"])
+    k = int(round(v["feasible_fraction"] * n))
+    conf, target = float(cfg["confidence"]), float(cfg["target"])
+    lower = float(unc.exact_lower(k, n, conf))
+    floor = float(cfg.get("min_y_d") or 0.0)
+    mean = v.get("mc_mean_y_d")  # [mm]; results files before it have none (and no floor)
+    fast = floor <= 0.0 if mean is None else mean >= floor
+    met = lower >= target and fast
+    what = {"robust": "the robust optimum", "robust_best": "the robust best",
+            "deterministic": "the deterministic best"}[name]  # fmt: skip
+    speed = "" if mean is None else f", mean Y_d {mean:.1f} mm"
+    if floor:
+        speed += f" (speed floor {floor:g} mm{'' if fast else ': short'})"
+    figures = (
+        f"the delivered design ({what}) is feasible on {k} of the validation's {n} fresh "
+        f"samples (lower bound {lower:.3f} at confidence {conf:g}){speed}"
+    )
+    stage = bool(doc["robust"]["best"].get("feasible"))
+    own = "robust-feasible on the robust stage's own samples"
+    if met:
+        tail = "" if stage else f", though it was not {own}"
+        return True, f"the target {target:g} is met on fresh samples: {figures}{tail}"
+    tail = f", though it was {own}" if stage else ""
+    return False, f"the target {target:g} is not met on fresh samples: {figures}{tail}"
+
+
 def trim_hint(doc: dict, results_path: str) -> str | None:
-    """Where a run's chance-constrained robust stage ended with no robust-feasible design,
-    the one line that says how to get the plain answer of which error must be trimmed to
-    what for its target: the ``sensitivity`` command's tolerance on the run's delivered
-    design (docs/real-robot.md "Which error must be trimmed to what"); None otherwise (the
-    target met, no robust stage, or FOSM, which has no chance target)."""
+    """Where the delivered design misses the run's chance target on the validation's fresh
+    samples (``target_verdict``; without a validation, where the robust stage ended with no
+    robust-feasible design), the one line that says how to get the plain answer of which
+    error must be trimmed to what for that target: the ``sensitivity`` command's tolerance
+    on the run's delivered design (docs/real-robot.md "Which error must be trimmed to
+    what"); None otherwise (the target met, no robust stage, or FOSM, which has no chance
+    target)."""
     rob, cfg = doc.get("robust"), doc["config"]
-    if not rob or rob["best"]["feasible"] or cfg.get("estimator") == "fosm":
+    if not rob or cfg.get("estimator") == "fosm":
+        return None
+    verdict = target_verdict(doc)
+    if (verdict[0] if verdict else rob["best"]["feasible"]) is True:
         return None
     return (
-        f"the target {cfg['target']:g} was not met; which error must be trimmed to what "
-        f"for it: python -m mjx_gait.sensitivity --design {results_path} --uncertainty "
+        f"which error must be trimmed to what for the target {cfg['target']:g}: "
+        f"python -m mjx_gait.sensitivity --design {results_path} --uncertainty "
         f"{_model_arg(cfg, results_path)} --parts tolerance --target {cfg['target']:g}"
     )
 
