@@ -157,23 +157,28 @@ def _figure(out, designs, name, path):
 
     from mjx_gait import plots
 
-    fig = Figure(figsize=(7.5, 4.6), layout="constrained")
+    n = len(designs)
+    ncol = 1 if n <= 18 else 2  # the legend beside the axes, every entry readable
+    fig = Figure(figsize=(7.5 + 2.6 * (ncol - 1), max(4.6, 0.6 + 0.16 * -(-n // ncol))),
+                 layout="constrained")  # fmt: skip
     ax = fig.subplots()
     colors = matplotlib.colormaps["tab20"].colors  # one colour a design, up to 20
     for i, (label, d) in enumerate(designs.items()):
         h = out[label]["hobby"]
         lo, hi = h["interval_95"]
         fr = h["feasible_fraction"]
-        # squares: designs given by --design (no target); circles: the robust runs
+        # squares: designs given by --design (no target); circles, then triangles and
+        # diamonds once the 20 colours repeat: the robust runs
+        fmt = "o^D"[(i // len(colors)) % 3] if d["target"] else "s"
         ax.errorbar([fr], [h["mean_y_d"]], xerr=[[fr - lo], [hi - fr]],
-                    fmt="o" if d["target"] else "s", capsize=3, color=colors[i % len(colors)],
+                    fmt=fmt, capsize=3, color=colors[i % len(colors)],
                     label=f"{label} (target {d['target']})" if d["target"] else label)  # fmt: skip
     ax.axvline(0.9, color="0.6", ls=":", lw=1)
     ax.axhline(100.0, color="0.6", ls=":", lw=1)
     ax.set_xlabel(f"feasible fraction on fresh {name} samples (exact 95 % interval)")
     ax.set_ylabel("mean Y_d [mm]")
     ax.set_xlim(0, 1)
-    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), ncol=ncol)
     ax.set_title(f"Y_d versus reliability under {name}")
     plots.save_figure(fig, path)
 
