@@ -508,16 +508,26 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
         ("tolerance",),
         0.8,
     )  # the command is one it takes
-    # the judge is the validation: every fresh sample feasible and the speed floor held
-    n, fig = v["samples"], v["designs"][name]
-    assert robust.target_verdict(doc)[0] is bool(
-        unc.exact_lower(round(fig["feasible_fraction"] * n), n, cfg["confidence"]) >= 0.8
-        and fig["mc_mean_y_d"] >= cfg["min_y_d"]
-    )
-    good = {**v, "samples": 1024, "designs": {**v["designs"], name: {
-        **fig, "feasible_fraction": 1.0, "mc_mean_y_d": cfg["min_y_d"] + 1.0}}}  # fmt: skip
-    met = {**doc, "validation": good}
+    # the judge is the validation: here the 500 mm speed floor is short on fresh samples
+    fig = v["designs"][name]
+    verdict = robust.target_verdict(doc)
+    assert verdict[0] is False and "speed floor 500 mm: short" in verdict[1]
+
+    def fresh(fraction, mean_y_d):  # the delivered design's figures on 1024 fresh samples
+        return {**doc, "validation": {**v, "samples": 1024, "designs": {**v["designs"], name: {
+            **fig, "feasible_fraction": fraction, "mc_mean_y_d": mean_y_d}}}}  # fmt: skip
+
+    met = fresh(1.0, 501.0)  # 1024 of 1024 at 501 mm
     assert robust.target_verdict(met)[0] is True and robust.trim_hint(met, "x") is None
+    # fast enough but 799 of 1024 (0.78): its Clopper-Pearson bound at 0.8 is below 0.8
+    from scipy.stats import beta
+
+    slow = fresh(799 / 1024, 501.0)
+    verdict = robust.target_verdict(slow)
+    lower = beta.ppf(1 - 0.8, 799, 1024 - 799 + 1)
+    assert lower < 0.8 and verdict[0] is False and "799 of the validation's 1024" in verdict[1]
+    assert f"lower bound {lower:.3f} at confidence 0.8" in verdict[1]
+    assert robust.trim_hint(slow, "x") is not None
     # robust-feasible on the stage's own samples is not enough: fresh ones 500 mm short
     stage_only = {**doc, "robust": {**rob, "best": {**rob["best"], "feasible": True}},
                   "validation": {**v, "designs": {"robust": fig}}}  # fmt: skip

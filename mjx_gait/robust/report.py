@@ -167,18 +167,20 @@ def summary(doc: dict, walls: dict) -> str:
 
 
 def delivered_validation(doc: dict) -> tuple[str, dict] | None:
-    """The validation's figures of the design the run delivers (``res.delivered``'s rule):
-    (its name in ``validation.designs``: "robust", "robust_best" or "deterministic"; that
+    """The validation's figures of the design the run delivers (``res.final_best``): (its
+    name among ``validated_designs``: "robust", "robust_best" or "deterministic"; that
     entry), or None where the run has no robust stage or no validation."""
-    rob, designs = doc.get("robust"), (doc.get("validation") or {}).get("designs") or {}
-    if not rob or not designs:
+    from mjx_gait.robust.stages import validated_designs  # JAX-free import here, not at ours
+
+    designs = (doc.get("validation") or {}).get("designs") or {}
+    if not doc.get("robust") or not designs:
         return None
-    best = res.delivered(doc["deterministic"], rob)[0]
-    if best is not rob["best"]:
-        name = "deterministic"
-    else:
-        name = "robust" if rob["best"].get("feasible") is True else "robust_best"
-    return (name, designs[name]) if name in designs else None
+    design = res.final_best(doc)["design"]
+    # the robust entry first: where both are the same design, its name says what was kept
+    for name, d in reversed(validated_designs(doc).items()):
+        if d == design and name in designs:
+            return name, designs[name]
+    return None
 
 
 def target_verdict(doc: dict) -> tuple[bool, str] | None:
