@@ -296,6 +296,23 @@ def robust_feasible_best(doc) -> dict | None:
     return rob["best"] if rob and rob["best"]["feasible"] else None
 
 
+def validated_designs(doc: dict) -> dict:
+    """The designs the validation compares (name -> (4, 5) list [deg]): the deterministic
+    best, and the robust best where ``robust_feasible_best`` gives one; where a robust
+    stage ran and found nothing robust-feasible, its best by F as ``robust_best`` (unless it
+    is the deterministic design), so that the run still says on fresh samples how far the
+    search got (the delivered design, ``final_best``, is then the one of the two
+    that ``deliver`` chose on samples of its own)."""
+    rob = robust_feasible_best(doc)
+    det = {"deterministic": doc["deterministic"]["best"]["design"]}
+    if rob is not None:
+        return {**det, "robust": rob["design"]}
+    stage = (doc.get("robust") or {}).get("best") or {}
+    if stage.get("design") is not None and stage["design"] != det["deterministic"]:
+        return {**det, "robust_best": stage["design"]}
+    return det
+
+
 def delivered(det: dict, rob: dict | None) -> tuple[dict, str]:
     """The rule of what a robust run delivers, on its ``deterministic`` and ``robust``
     sections → (that ``best`` entry: design, outcome, feasible, ...; what it is, in words):

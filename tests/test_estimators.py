@@ -957,7 +957,7 @@ def test_the_validation_takes_the_robust_best_by_f_when_nothing_was_robust_feasi
     """``validated_designs``: a robust-feasible best is validated as ``robust``; a robust
     stage that found none has its best by F validated as ``robust_best`` (unless it is the
     deterministic design itself); no robust stage: the deterministic design alone."""
-    from mjx_gait.robust.stages import validated_designs
+    from mjx_gait.robust import validated_designs
 
     det, other = _fake_design(0.0).tolist(), _fake_design(3.0).tolist()
     doc = {"deterministic": {"best": {"design": det}}, "robust": None}

@@ -37,6 +37,7 @@ The modules: ``defaults`` (DEFAULTS, QUICK, ``config``, the seed streams), ``obj
 reports), ``stages`` (``pipeline``).  Every public name is re-exported here.
 """
 
+from mjx_gait.results import validated_designs
 from mjx_gait.robust.defaults import (
     BANDS,
     DEFAULTS,
@@ -96,7 +97,6 @@ from mjx_gait.robust.stages import (
     portfolio_members,
     reselect,
     robust_start,
-    validated_designs,
 )
 from mjx_gait.robust.validation import validate
 

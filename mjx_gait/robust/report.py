@@ -168,16 +168,14 @@ def summary(doc: dict, walls: dict) -> str:
 
 def delivered_validation(doc: dict) -> tuple[str, dict] | None:
     """The validation's figures of the design the run delivers (``res.final_best``): (its
-    name among ``validated_designs``: "robust", "robust_best" or "deterministic"; that
+    name among ``res.validated_designs``: "robust", "robust_best" or "deterministic"; that
     entry), or None where the run has no robust stage or no validation."""
-    from mjx_gait.robust.stages import validated_designs  # JAX-free import here, not at ours
-
     designs = (doc.get("validation") or {}).get("designs") or {}
     if not doc.get("robust") or not designs:
         return None
     design = res.final_best(doc)["design"]
     # the robust entry first: where both are the same design, its name says what was kept
-    for name, d in reversed(validated_designs(doc).items()):
+    for name, d in reversed(res.validated_designs(doc).items()):
         if d == design and name in designs:
             return name, designs[name]
     return None

@@ -161,7 +161,7 @@ def pipeline(
         "robust": rob,
     }
     t2 = time.perf_counter()
-    doc["validation"] = validate(validated_designs(doc), jacobian_evaluator(), cfg,
+    doc["validation"] = validate(res.validated_designs(doc), jacobian_evaluator(), cfg,
                                  mc_evaluate or evaluate)  # fmt: skip
     walls["validation_s"] = round(time.perf_counter() - t2, 2)
     walls["wall_s"] = round(time.perf_counter() - t0, 2)
@@ -478,20 +478,3 @@ def describe_portfolio(record: dict) -> str:
                      f"{'' if sel['admitted'] else ', not admitted'}), mean Y_d {mean}"
                      + ("  <- kept" if m["chosen"] else ""))  # fmt: skip
     return "\n".join(lines)
-
-
-def validated_designs(doc: dict) -> dict:
-    """The designs the validation compares (name -> (4, 5) list [deg]): the deterministic
-    best, and the robust best where ``results.robust_feasible_best`` gives one; where a robust
-    stage ran and found nothing robust-feasible, its best by F as ``robust_best`` (unless it
-    is the deterministic design), so that the run still says on fresh samples how far the
-    search got (the delivered design, ``results.final_best``, is then the one of the two
-    that ``deliver`` chose on samples of its own)."""
-    rob = res.robust_feasible_best(doc)
-    det = {"deterministic": doc["deterministic"]["best"]["design"]}
-    if rob is not None:
-        return {**det, "robust": rob["design"]}
-    stage = (doc.get("robust") or {}).get("best") or {}
-    if stage.get("design") is not None and stage["design"] != det["deterministic"]:
-        return {**det, "robust_best": stage["design"]}
-    return det
