@@ -513,21 +513,29 @@ def test_a_run_under_hobby_samples_the_error_model_and_validates_on_held_out_mod
     verdict = robust.target_verdict(doc)
     assert verdict[0] is False and "speed floor 500 mm: short" in verdict[1]
 
-    def fresh(fraction, mean_y_d):  # the delivered design's figures on 1024 fresh samples
-        return {**doc, "validation": {**v, "samples": 1024, "designs": {**v["designs"], name: {
-            **fig, "feasible_fraction": fraction, "mc_mean_y_d": mean_y_d}}}}  # fmt: skip
+    assert fig["feasible_count"] == round(fig["feasible_fraction"] * v["samples"])
 
-    met = fresh(1.0, 501.0)  # 1024 of 1024 at 501 mm
+    def fresh(k, mean_y_d, n=1024):  # the delivered design's figures: k of n fresh samples
+        return {**doc, "validation": {**v, "samples": n, "designs": {**v["designs"], name: {
+            **fig, "feasible_fraction": round(k / n, 4), "feasible_count": k,
+            "mc_mean_y_d": mean_y_d}}}}  # fmt: skip
+
+    met = fresh(1024, 501.0)  # 1024 of 1024 at 501 mm
     assert robust.target_verdict(met)[0] is True and robust.trim_hint(met, "x") is None
     # fast enough but 799 of 1024 (0.78): its Clopper-Pearson bound at 0.8 is below 0.8
     from scipy.stats import beta
 
-    slow = fresh(799 / 1024, 501.0)
+    slow = fresh(799, 501.0)
     verdict = robust.target_verdict(slow)
     lower = beta.ppf(1 - 0.8, 799, 1024 - 799 + 1)
     assert lower < 0.8 and verdict[0] is False and "799 of the validation's 1024" in verdict[1]
     assert f"lower bound {lower:.3f} at confidence 0.8" in verdict[1]
     assert robust.trim_hint(slow, "x") is not None
+    # the count is the stored one, not the 4-decimal fraction times n (0.9 of 20000 is 18000)
+    assert "17999 of the validation's 20000" in robust.target_verdict(fresh(17999, 501, 20000))[1]
+    before = fresh(799, 501.0)  # a results file from before the count: k from the fraction
+    del before["validation"]["designs"][name]["feasible_count"]
+    assert "799 of the validation's 1024" in robust.target_verdict(before)[1]
     # robust-feasible on the stage's own samples is not enough: fresh ones 500 mm short
     stage_only = {**doc, "robust": {**rob, "best": {**rob["best"], "feasible": True}},
                   "validation": {**v, "designs": {"robust": fig}}}  # fmt: skip

@@ -199,7 +199,9 @@ def target_verdict(doc: dict) -> tuple[bool, str] | None:
 
     name, v = got
     n = int(doc["validation"]["samples"])
-    k = int(round(v["feasible_fraction"] * n))
+    # the exact count; results files before it store only the fraction, to 4 decimals,
+    # from which the count is exact up to n of about 5000
+    k = int(v.get("feasible_count", round(v["feasible_fraction"] * n)))
     conf, target = float(cfg["confidence"]), float(cfg["target"])
     lower = float(unc.exact_lower(k, n, conf))
     floor = float(cfg.get("min_y_d") or 0.0)

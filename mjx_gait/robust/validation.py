@@ -92,14 +92,15 @@ def validate(designs: dict, evaluate, cfg: dict, mc_evaluate=None, *,
 
 
 def _mc_summary(mc, i: int, n: int) -> dict:
-    """Design ``i`` of a Monte Carlo ``Estimate`` on ``n`` samples: feasible fraction with
-    its exact 95 % interval, standing fraction, mean Y_d, 3σ of X_d and R_d."""
+    """Design ``i`` of a Monte Carlo ``Estimate`` on ``n`` samples: feasible fraction and
+    count with its exact 95 % interval, standing fraction, mean Y_d, 3σ of X_d and R_d."""
     from mjx_gait import uncertainty as unc
 
     k_ok = int(round(float(mc.feasible_fraction[i]) * n))
     lo, hi = unc.exact_interval(k_ok, n, 0.95)
     return {
         "feasible_fraction": round(float(mc.feasible_fraction[i]), 4),
+        "feasible_count": k_ok,  # of n: the fraction above is rounded, this is exact
         "feasible_interval_95": [round(float(lo), 4), round(float(hi), 4)],  # exact
         "standing_fraction": round(float(np.asarray(mc.standing_fraction)[i]), 4),
         "mc_mean_y_d": _num(mc.mean.y_d[i]),
