@@ -14,6 +14,7 @@ no timestep makes it converge pointwise.
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 
@@ -48,7 +49,8 @@ def outputs(design, dt_ms, friction=0.1):
     return np.array([o.y_d, o.x_d, o.r_d]), int(o.n_s)
 
 
-def main() -> int:
+def main(argv=None) -> int:
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0]).parse_args(argv)  # --help
     print(
         f"{'design':14s} {'N_s':>4s} "
         + " ".join(

@@ -110,3 +110,26 @@ def test_incumbents_benchmark_scores_every_incumbent_of_a_run():
     assert bad.returncode == 2
     (line,) = bad.stderr.strip().splitlines()
     assert line.startswith("incumbents.py: error: unknown error model 'nope'")
+
+
+def test_every_benchmark_answers_help_and_a_bad_option_in_one_line():
+    # the scripts no other test runs (their real runs take minutes) at least load and parse:
+    # a broken module-level import or parser fails here (imports inside main() do not)
+    names = sorted(f[:-3] for f in os.listdir(os.path.join(ROOT, "benchmarks"))
+                   if f.endswith(".py") and not f.startswith("_"))  # fmt: skip
+    assert {"throughput", "estimators", "restitution", "timestep_study"} <= set(names)
+    for name in names:
+        r = _bench(name, "--help", timeout=120)
+        assert r.returncode == 0 and r.stdout.startswith("usage: "), (name, r.stderr[-2000:])
+        bad = _bench(name, "--no-such-option", timeout=120)
+        last = bad.stderr.strip().splitlines()[-1]  # argparse's usage, then its one error
+        assert bad.returncode == 2 and last.startswith(f"{name}.py: error: "), (name, last)
+
+
+def test_tolerance_fine_refuses_an_unknown_error_model_in_one_line(tmp_path):
+    out = tmp_path / "t.json"
+    r = _bench("tolerance_fine", "paper-ro738", str(out), "--uncertainty", "nope", timeout=120)
+    assert r.returncode == 2, r.stderr[-2000:]
+    (line,) = r.stderr.strip().splitlines()
+    assert line.startswith("tolerance_fine.py: error: ") and "nope" in line
+    assert not out.exists()
