@@ -200,7 +200,7 @@ def target_verdict(doc: dict) -> tuple[bool, str] | None:
     name, v = got
     n = int(doc["validation"]["samples"])
     # the exact count; results files before it store only the fraction, to 4 decimals,
-    # from which the count is exact up to n of about 5000
+    # from which the count is exact below n = 10000 (an error of at most 0.00005 × n < 0.5)
     k = int(v.get("feasible_count", round(v["feasible_fraction"] * n)))
     conf, target = float(cfg["confidence"]), float(cfg["target"])
     lower = float(unc.exact_lower(k, n, conf))
